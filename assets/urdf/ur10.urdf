@@ -4,10 +4,10 @@
   <material name="ur_grey"><color rgba="0.7 0.7 0.72 1.0"/></material>
   <link name="base_link">
     <inertial><origin xyz="0.0 0.0 0.0" rpy="0 0 0"/><mass value="4.0"/><inertia ixx="0.011026763333333333" ixy="0.0" ixz="0.0" iyy="0.011026763333333333" iyz="0.0" izz="0.01125"/></inertial>
-    <visual><origin xyz="0.0 0.0 0.02615" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.0523"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0 0.02615" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.0523"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.02115" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.0423"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.02115" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.0423"/></geometry></collision>
   </link>
-  <link name="base"/>
+  <link name="base"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/><inertia ixx="1e-12" ixy="0.0" ixz="0.0" iyy="1e-12" iyz="0.0" izz="1e-12"/></inertial></link>
   <joint name="base_link-base_fixed_joint" type="fixed">
     <parent link="base_link"/><child link="base"/><origin xyz="0 0 0" rpy="0 0 3.141592653589793"/>
   </joint>
@@ -89,7 +89,7 @@
     <limit lower="-6.283185307179586" upper="6.283185307179586" effort="56.0" velocity="3.141592653589793"/>
     <dynamics damping="0.0" friction="0.0"/>
   </joint>
-  <link name="tool0"/>
+  <link name="tool0"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/><inertia ixx="1e-12" ixy="0.0" ixz="0.0" iyy="1e-12" iyz="0.0" izz="1e-12"/></inertial></link>
   <joint name="wrist_3-tool0_fixed_joint" type="fixed">
     <parent link="wrist_3_link"/><child link="tool0"/><origin xyz="0.0 0.0 0.0" rpy="0 0 0"/>
   </joint>

@@ -12,6 +12,7 @@ Frames and units: the UR controller Base frame, tool0, m, rad; Jacobian rows [v;
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -20,9 +21,17 @@ from ur10rl.kinematics.analytic import URAnalytic
 from ur10rl.kinematics.metrics import Metrics, singularity_metrics
 from ur10rl.kinematics.model import RobotModel, load_robot_model
 
-__all__ = ["Kinematics", "load_kinematics"]
+__all__ = ["KinematicState", "Kinematics", "load_kinematics"]
 
 _ENGINES = ("analytic", "pk")
+
+
+class KinematicState(NamedTuple):
+    """Everything a step needs at configurations q: tool0 pose (*B, 4, 4), Jacobian (*B, 6, 6), metrics."""
+
+    pose: Tensor
+    jacobian: Tensor
+    metrics: Metrics
 
 
 class Kinematics:
@@ -43,14 +52,15 @@ class Kinematics:
         self.dtype = dtype
         self.device = torch.device(device)
         self.engine = engine
-        self.module = URAnalytic(model.d, model.a, model.alpha)
+        self.module = URAnalytic(model.d, model.a, model.alpha).to(dtype=dtype, device=self.device)
         as_tensor = lambda v: torch.tensor(v, dtype=dtype, device=self.device)  # noqa: E731
         self.q_min, self.q_max = as_tensor(model.q_min), as_tensor(model.q_max)
         self.qd_max, self.qdd_max = as_tensor(model.qd_max), as_tensor(model.qdd_max)
         self._chain = None
 
     def __repr__(self) -> str:
-        return f"Kinematics({self.model.name!r}, dtype={self.dtype}, device={self.device}, engine={self.engine!r})"
+        name, engine = self.model.name, self.engine
+        return f"Kinematics({name!r}, dtype={self.dtype}, device={self.device}, engine={engine!r})"
 
     @property
     def chain(self):
@@ -91,6 +101,15 @@ class Kinematics:
         if self.engine == "pk":
             return self.forward(q), self.jacobian(q)
         return self.module.fk_jacobian(q)
+
+    def evaluate(self, q: Tensor) -> KinematicState:
+        """Pose, Jacobian and metrics at once (one pass of the chain): what an env step needs."""
+        q = self._check(q)
+        if self.engine == "pk":
+            pose, jac = self.forward(q), self.jacobian(q)
+            return KinematicState(pose, jac, singularity_metrics(jac))
+        pose, jac, mu, kappa, smin = self.module.evaluate(q)
+        return KinematicState(pose, jac, Metrics(mu, kappa, smin))
 
     def metrics(self, q: Tensor) -> Metrics:
         """Manipulability, condition number (capped at ``KAPPA_MAX``) and sigma_min at q, each (*B,)."""

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-__all__ = ["KAPPA_MAX", "Metrics", "gram_metrics", "singularity_metrics"]
+__all__ = ["KAPPA_MAX", "Metrics", "charpoly_metrics", "gram_metrics_eigh", "singularity_metrics"]
 
 #: Ceiling of the condition number. Beyond it the smallest singular value is below float32 noise
 #: (sigma_max ~ 2, so sigma_min < 2e-6); the paper's emergency threshold is 500.
@@ -54,7 +54,7 @@ def gram_metrics_eigh(gram: Tensor, mu: Tensor, kappa_max: float) -> tuple[Tenso
     from_det = mu / torch.prod(sigma[..., 1:], -1).clamp_min(1.0e-30)
     sigma_min = torch.minimum(from_det, sigma[..., 1])
     sigma_min = torch.where(lam[..., 0] > 1e-6 * lam[..., -1], sigma[..., 0], sigma_min)
-    kappa = sigma_max / torch.maximum(sigma_min, sigma_max / kappa_max)
+    kappa = (sigma_max / torch.maximum(sigma_min, sigma_max / kappa_max)).clamp(max=kappa_max)
     return mu, kappa, sigma_min
 
 
@@ -99,7 +99,7 @@ def charpoly_metrics(
     sigma_max = torch.sqrt(x[1].clamp_min(1.0e-30))
     sigma_min = torch.sqrt(lam_min.clamp_min(1.0e-30))
     sigma_min = torch.where(lam_min > 0.0, sigma_min, torch.zeros_like(sigma_min))
-    kappa = sigma_max / torch.maximum(sigma_min, sigma_max / kappa_max)
+    kappa = (sigma_max / torch.maximum(sigma_min, sigma_max / kappa_max)).clamp(max=kappa_max)
     return mu, kappa, sigma_min
 
 

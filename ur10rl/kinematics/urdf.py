@@ -17,6 +17,11 @@ from ur10rl.kinematics.model import RobotModel
 __all__ = ["LINKS", "make_urdf"]
 
 LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+# Frame-only links get a negligible inertial: PyBullet gives links without one a mass of 1 kg.
+_FRAME_INERTIAL = (
+    '<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/>'
+    '<inertia ixx="1e-12" ixy="0.0" ixz="0.0" iyy="1e-12" iyz="0.0" izz="1e-12"/></inertial>'
+)
 _INERTIAL_KEYS = ("shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3")
 
 
@@ -29,7 +34,9 @@ def _vec(v: tuple[float, ...] | list[float]) -> str:
     return " ".join(_num(x) for x in v)
 
 
-def _segment(p0: tuple[float, float, float], p1: tuple[float, float, float]) -> tuple[list[float], list[float], float]:
+def _segment(
+    p0: tuple[float, float, float], p1: tuple[float, float, float]
+) -> tuple[list[float], list[float], float]:
     """Origin (midpoint), rpy turning z onto p1 - p0, and the length of a segment."""
     d = [b - a for a, b in zip(p0, p1, strict=True)]
     length = math.sqrt(sum(c * c for c in d))
@@ -52,7 +59,7 @@ def _shapes(shapes: list[tuple[str, tuple, tuple, float]]) -> str:
         else:
             geom = f'<cylinder radius="{_num(radius)}" length="{_num(length)}"/>'
         origin = f'<origin xyz="{_vec(mid)}" rpy="{_vec(rpy)}"/>'
-        out.append(f"    <visual>{origin}<geometry>{geom}</geometry><material name=\"ur_grey\"/></visual>")
+        out.append(f'    <visual>{origin}<geometry>{geom}</geometry><material name="ur_grey"/></visual>')
         out.append(f"    <collision>{origin}<geometry>{geom}</geometry></collision>")
     return "\n".join(out)
 
@@ -65,7 +72,8 @@ def _inertial(mass: float, com: list[float], radius: float, length: float, axis:
     diag[axis] = along
     return (
         f'    <inertial><origin xyz="{_vec(com)}" rpy="0 0 0"/><mass value="{_num(mass)}"/>'
-        f'<inertia ixx="{_num(diag[0])}" ixy="0.0" ixz="0.0" iyy="{_num(diag[1])}" iyz="0.0" izz="{_num(diag[2])}"/>'
+        f'<inertia ixx="{_num(diag[0])}" ixy="0.0" ixz="0.0" '
+        f'iyy="{_num(diag[1])}" iyz="0.0" izz="{_num(diag[2])}"/>'
         "</inertial>"
     )
 
@@ -74,12 +82,21 @@ def _link_geometry(m: RobotModel) -> list[list[tuple[str, tuple, tuple, float]]]
     """Collision/visual primitives of the base and the six moving links, in their link frames."""
     g = m.geometry
     d1, a2, a3, d4, d5, d6 = m.d[0], m.a[1], m.a[2], m.d[3], m.d[4], m.d[5]
-    r_sh, r_ua, r_fa, r_w = g["shoulder_radius"], g["upper_arm_radius"], g["forearm_radius"], g["wrist_radius"]
+    r_sh, r_ua, r_fa, r_w = (
+        g["shoulder_radius"],
+        g["upper_arm_radius"],
+        g["forearm_radius"],
+        g["wrist_radius"],
+    )
     z_ua, z_fa = g["upper_arm_offset"], g["forearm_offset"]
     return [
-        [("cylinder", (0, 0, 0), (0, 0, d1 - r_sh), g["base_radius"])],
+        # base column up to 1 cm below the shoulder housing (the pan joint turns between them)
+        [("cylinder", (0, 0, 0), (0, 0, d1 - r_sh - 0.01), g["base_radius"])],
         # shoulder: the pan housing about z; the joint-2 axis is the link's -y
-        [("cylinder", (0, 0, -r_sh), (0, 0, r_sh), r_sh), ("cylinder", (0, 0, 0), (0, -(z_ua - r_ua), 0), r_sh)],
+        [
+            ("cylinder", (0, 0, -r_sh), (0, 0, r_sh), r_sh),
+            ("cylinder", (0, 0, 0), (0, -(z_ua - r_ua), 0), r_sh),
+        ],
         # upper arm: tube along x to the elbow, offset along the joint axis (z)
         [("capsule", (0, 0, z_ua), (a2, 0, z_ua), r_ua), ("cylinder", (a2, 0, z_fa), (a2, 0, z_ua), r_ua)],
         # forearm: tube to wrist 1, then the housing out to the wrist-1 axis offset d4
@@ -109,10 +126,12 @@ def make_urdf(m: RobotModel) -> str:
         f"<robot name={quoteattr(m.name)}>",
         '  <material name="ur_grey"><color rgba="0.7 0.7 0.72 1.0"/></material>',
         '  <link name="base_link">',
-        _inertial(m.inertial["base"]["mass"], m.inertial["base"]["com"], m.geometry["base_radius"], m.d[0], 2),
+        _inertial(
+            m.inertial["base"]["mass"], m.inertial["base"]["com"], m.geometry["base_radius"], m.d[0], 2
+        ),
         _shapes(geom[0]),
         "  </link>",
-        '  <link name="base"/>',
+        f'  <link name="base">{_FRAME_INERTIAL}</link>',
         '  <joint name="base_link-base_fixed_joint" type="fixed">',
         f'    <parent link="base_link"/><child link="base"/><origin xyz="0 0 0" rpy="0 0 {_num(math.pi)}"/>',
         "  </joint>",
@@ -139,7 +158,7 @@ def make_urdf(m: RobotModel) -> str:
         ]
         parent = link
     lines += [
-        '  <link name="tool0"/>',
+        f'  <link name="tool0">{_FRAME_INERTIAL}</link>',
         '  <joint name="wrist_3-tool0_fixed_joint" type="fixed">',
         f'    <parent link="wrist_3_link"/><child link="tool0"/><origin xyz="{_vec(tool_xyz)}" rpy="0 0 0"/>',
         "  </joint>",

@@ -1,0 +1,7 @@
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+# tests share small reference helpers (tests/kinematics/dh_reference.py) without being a package
+sys.path.insert(0, str(Path(__file__).parent / "kinematics"))
