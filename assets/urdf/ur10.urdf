@@ -55,8 +55,8 @@
   </joint>
   <link name="wrist_1_link">
     <inertial><origin xyz="0.0 -0.018 0.007" rpy="0 0 0"/><mass value="2.0"/><inertia ixx="0.0034125" ixy="0.0" ixz="0.0" iyy="0.0034125" iyz="0.0" izz="0.002025"/></inertial>
-    <visual><origin xyz="0.0 -0.03535 -0.0225" rpy="0.0 1.0039755928444472 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.08380626468230164"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 -0.03535 -0.0225" rpy="0.0 1.0039755928444472 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.08380626468230164"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.03535 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0707"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.03535 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0707"/></geometry></collision>
   </link>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/><child link="wrist_1_link"/>
@@ -67,8 +67,8 @@
   </joint>
   <link name="wrist_2_link">
     <inertial><origin xyz="0.0 0.018 -0.007" rpy="0 0 0"/><mass value="2.0"/><inertia ixx="0.0034125" ixy="0.0" ixz="0.0" iyy="0.0034125" iyz="0.0" izz="0.002025"/></inertial>
-    <visual><origin xyz="0.0 0.0361 -0.0225" rpy="0.0 1.0134429614669536 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.08507549588453775"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0361 -0.0225" rpy="0.0 1.0134429614669536 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.08507549588453775"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0361 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0722"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0361 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0722"/></geometry></collision>
   </link>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link"/><child link="wrist_2_link"/>

@@ -55,8 +55,8 @@
   </joint>
   <link name="wrist_1_link">
     <inertial><origin xyz="0.0 -0.018 0.007" rpy="0 0 0"/><mass value="2.1"/><inertia ixx="0.003583125" ixy="0.0" ixz="0.0" iyy="0.003583125" iyz="0.0" izz="0.00212625"/></inertial>
-    <visual><origin xyz="0.0 -0.037425 -0.0225" rpy="0.0 1.0294931743242657 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.08733568858147281"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 -0.037425 -0.0225" rpy="0.0 1.0294931743242657 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.08733568858147281"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.037425 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.07485"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.037425 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.07485"/></geometry></collision>
   </link>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/><child link="wrist_1_link"/>
@@ -67,8 +67,8 @@
   </joint>
   <link name="wrist_2_link">
     <inertial><origin xyz="0.0 0.018 -0.007" rpy="0 0 0"/><mass value="1.98"/><inertia ixx="0.003378375" ixy="0.0" ixz="0.0" iyy="0.003378375" iyz="0.0" izz="0.00200475"/></inertial>
-    <visual><origin xyz="0.0 0.048275 -0.0225" rpy="0.0 1.1346512313137853 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.10652184048353651"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.048275 -0.0225" rpy="0.0 1.1346512313137853 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.10652184048353651"/></geometry></collision>
+    <visual><origin xyz="0.0 0.048275 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.09655"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.048275 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.09655"/></geometry></collision>
   </link>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link"/><child link="wrist_2_link"/>

@@ -24,3 +24,8 @@ __all__ = [
     "load_robot_model",
     "singularity_metrics",
 ]
+
+# Singularity-aware IK (Algorithm 1): imported last, it builds on the names above.
+from ur10rl.kinematics.ik import IKConfig, IKReason, IKResult, load_ik_config, solve_ik
+
+__all__ += ["IKConfig", "IKReason", "IKResult", "load_ik_config", "solve_ik"]

@@ -101,9 +101,9 @@ def _link_geometry(m: RobotModel) -> list[list[tuple[str, tuple, tuple, float]]]
         [("capsule", (0, 0, z_ua), (a2, 0, z_ua), r_ua), ("cylinder", (a2, 0, z_fa), (a2, 0, z_ua), r_ua)],
         # forearm: tube to wrist 1, then the housing out to the wrist-1 axis offset d4
         [("capsule", (0, 0, z_fa), (a3, 0, z_fa), r_fa), ("cylinder", (a3, 0, z_fa), (a3, 0, d4 - r_w), r_w)],
-        # wrist 1 and 2: housings along the next joint's axis
-        [("cylinder", (0, 0, -r_w), (0, -d5 + r_w, 0), r_w)],
-        [("cylinder", (0, 0, -r_w), (0, d6 - 0.02, 0), r_w)],
+        # wrist 1 and 2: housings from the joint out along the link to the next joint's axis
+        [("cylinder", (0, 0, 0), (0, -(d5 - r_w), 0), r_w)],
+        [("cylinder", (0, 0, 0), (0, d6 - 0.02, 0), r_w)],
         # wrist 3: the flange disc behind tool0
         [("cylinder", (0, 0, -0.02), (0, 0, 0), r_w)],
     ]
