@@ -1,0 +1,37 @@
+# The safety layer (Chen & Wu, §III.C, §IV.B, §IV.D): Algorithm 5's emergency response, the action
+# safety filter in front of every policy and robot, and the fuzzy layer of Algorithm 2.
+# Schema: ur10rl/safety/config.py (SafetyConfig). Design: docs/safety.md.
+emergency:
+  # Algorithm 5 (§IV.D), strict inequalities as written: mu = 0.005 exactly is not an emergency stop.
+  mu_stop: 0.005          # mu < 0.005 or kappa > 500 -> EMERGENCY_STOP
+  kappa_stop: 500.0
+  mu_critical: 0.01       # mu < 0.01 or kappa > 100 -> EMERGENCY_STOP if max|qd| > qd_stop, else CRITICAL_WARNING
+  kappa_critical: 100.0
+  qd_stop: 0.5            # rad/s, on max |qd| over the joints (Algorithm 5 line 7)
+  mu_warning: 0.05        # mu < 0.05 or kappa > 50 -> WARNING; else NORMAL
+  kappa_warning: 50.0
+  scale_critical: 0.1     # CRITICAL_WARNING: "reduce velocity to 10% of current" (line 11)
+  scale_warning: 0.5      # WARNING: "reduce velocity to 50% of current" (line 16)
+  rate_normal_hz: 10.0    # Algorithm 4 monitors at 10 Hz (§IV.D)
+  rate_warning_hz: 20.0   # WARNING: "increase monitoring frequency to 20Hz" (line 17)
+  # The paper gives no rate for the two most severe responses; ours: never slower than WARNING's.
+  rate_critical_hz: ${.rate_warning_hz}
+  rate_stop_hz: ${.rate_warning_hz}
+filter:
+  dt: 0.008               # s, control period; UR CB3 RTDE runs at 125 Hz (REFERENCE §4). Envs pass their own.
+  barrier:
+    # Singularity barrier (ours): remove the part of a command that would make mu fall faster than
+    # d(mu)/dt >= -rate * (mu - mu_warning); motion that raises mu is always allowed.
+    enabled: true
+    rate: 2.0             # 1/s: the margin above mu_warning may shrink by at most ~86% per second
+  # Fuzzy class -> velocity scale (ours), applied to the hard label of the predicted state. Off by
+  # default: the argmax label of Algorithm 2 jumps between far-apart classes when activations tie
+  # (docs/safety.md, "Labels"), so the scale would jump too. To enable, map every class to [0, 1],
+  # e.g. Algorithm 5's scales for the levels it names:
+  #   class_scale: {emergency_stop: 0.0, critical: "${...emergency.scale_critical}",
+  #                 warning: "${...emergency.scale_warning}", caution: 1.0, safe: 1.0, optimal: 1.0}
+  # A fuzzy emergency_stop then zeroes the step without latching (only Algorithm 5 latches).
+  class_scale: null
+fuzzy:
+  rules: conf/safety/fuzzy45.yaml   # relative to the project root
+  temperature: 0.05                 # soft-mode tau (membership units): shaping signal for the env

@@ -1,0 +1,267 @@
+"""SafetyFilter: limits never exceeded, NaN never passes, Algorithm 5's scale, latch, barrier, scripting."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from ur10rl.kinematics import load_kinematics
+from ur10rl.safety import (
+    CLASSES,
+    EmergencyThresholds,
+    FuzzySafety,
+    Response,
+    SafetyFilter,
+    emergency_response,
+    load_safety_config,
+)
+
+DT = 0.05
+KIN = load_kinematics("ur10", dtype=torch.float64)
+TH = EmergencyThresholds.from_config(load_safety_config().emergency)
+READY = torch.tensor(KIN.model.poses["ready"], dtype=torch.float64)
+
+
+RATE = load_safety_config().filter.barrier.rate
+
+
+def make(barrier=True, class_scale=None, dt=DT):
+    return SafetyFilter(
+        KIN, FuzzySafety.default(), TH, dt=dt, barrier=barrier, barrier_rate=RATE, class_scale=class_scale
+    )
+
+
+@pytest.fixture(scope="module")
+def filters():
+    return {
+        "default": make(),
+        "plain": make(barrier=False),
+        "scaled": make(class_scale=[0.0, 0.1, 0.5, 1.0, 1.0, 1.0]),
+    }
+
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, width=64)
+angles = st.floats(-8.0, 8.0, allow_nan=False)  # beyond the +-2 pi limits too
+
+
+@st.composite
+def batches(draw, values=finite):
+    b = draw(st.integers(1, 6))
+    q = draw(arrays(np.float64, (b, 6), elements=angles))
+    qd = draw(arrays(np.float64, (b, 6), elements=values))
+    return torch.from_numpy(q), torch.from_numpy(qd)
+
+
+def assert_within_limits(q, qd, dt):
+    assert torch.isfinite(qd).all()
+    assert bool((qd.abs() <= KIN.qd_max).all()), "speed limit exceeded"
+    nxt = q + qd * dt
+    tol = 1e-9
+    inside_hi, inside_lo = q <= KIN.q_max, q >= KIN.q_min
+    assert bool((nxt[inside_hi] <= KIN.q_max.expand_as(q)[inside_hi] + tol).all()), "passes q_max within dt"
+    assert bool((nxt[inside_lo] >= KIN.q_min.expand_as(q)[inside_lo] - tol).all()), "passes q_min within dt"
+    assert bool((qd[~inside_hi] <= 0).all()) and bool((qd[~inside_lo] >= 0).all()), "moves further out"
+
+
+@settings(max_examples=150, deadline=None)
+@given(batch=batches(), which=st.sampled_from(["default", "plain", "scaled"]))
+def test_output_never_exceeds_a_limit(filters, batch, which):
+    f = filters[which]
+    f.reset()
+    q, qd_cmd = batch
+    qd, info = f(q, qd_cmd)
+    assert qd.shape == qd_cmd.shape and qd.dtype == torch.float64
+    assert_within_limits(q, qd, DT)
+    assert info["emergency_stop"].dtype == torch.bool
+
+
+nasty = st.one_of(finite, st.sampled_from([math.nan, math.inf, -math.inf]))
+
+
+@settings(max_examples=150, deadline=None)
+@given(batch=batches(values=nasty), q_nan=st.booleans())
+def test_nan_never_passes(filters, batch, q_nan):
+    f = filters["default"]
+    f.reset()
+    q, qd_cmd = batch
+    if q_nan:
+        q = q.clone()
+        q[0, 2] = math.nan
+    qd, info = f(q, qd_cmd)
+    bad = ~(torch.isfinite(q).all(-1) & torch.isfinite(qd_cmd).all(-1))
+    assert torch.isfinite(qd).all()
+    assert bool((qd[bad] == 0).all())
+    assert torch.equal(info["nonfinite"], bad)
+    assert bool(info["emergency_stop"][bad].all())
+    q_ok = torch.where(torch.isfinite(q), q, torch.zeros_like(q))
+    assert_within_limits(q_ok, qd, DT)
+
+
+def reference_limits(q, qd_cmd, dt):
+    """Step 2 written out: scale the vector into the speed box, then stop joints at their limits."""
+    s = torch.clamp((qd_cmd.abs() / KIN.qd_max).amax(-1, keepdim=True), min=1.0)
+    qd = qd_cmd / s
+    hi = torch.clamp((KIN.q_max - q) / dt, min=0.0)
+    lo = torch.clamp((KIN.q_min - q) / dt, max=0.0)
+    return torch.minimum(torch.maximum(qd, lo), hi)
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    q=arrays(np.float64, (5, 6), elements=st.floats(-3.0, 3.0)),
+    qd=arrays(np.float64, (5, 6), elements=st.floats(-4.0, 4.0)),
+)
+def test_scale_matches_the_response(filters, q, qd):
+    f = filters["plain"]
+    f.reset()
+    q, qd_cmd = torch.from_numpy(q), torch.from_numpy(qd)
+    out, info = f(q, qd_cmd)
+    limited = reference_limits(q, qd_cmd, DT)
+    m = KIN.metrics(q + limited * DT)
+    expected = emergency_response(m.manipulability, m.condition_number, limited, TH)
+    assert torch.equal(info["response"], expected.response)
+    stop = expected.response == int(Response.EMERGENCY_STOP)
+    want = torch.where(stop.unsqueeze(-1), torch.zeros_like(limited), limited * expected.scale.unsqueeze(-1))
+    assert torch.allclose(out, want, atol=1e-12)
+    assert torch.equal(info["emergency_stop"], stop)
+
+
+def test_class_scale_follows_the_fuzzy_label(filters):
+    f = filters["scaled"]
+    f.reset()
+    torch.manual_seed(0)
+    q = READY + 0.3 * torch.randn(64, 6, dtype=torch.float64)
+    qd_cmd = 0.3 * torch.randn(64, 6, dtype=torch.float64)
+    out, info = f(q, qd_cmd)
+    plain_out, _ = make(class_scale=None)(q, qd_cmd)
+    scale = torch.tensor([0.0, 0.1, 0.5, 1.0, 1.0, 1.0], dtype=torch.float64)[info["fuzzy_class"]]
+    assert torch.allclose(out, plain_out * scale.unsqueeze(-1), atol=1e-12)
+    assert set(info["fuzzy_class"].tolist()) <= set(range(len(CLASSES)))
+
+
+def test_emergency_stop_latches_until_reset():
+    f = make()
+    home = torch.tensor(KIN.model.poses["home"], dtype=torch.float64)  # doubly singular
+    q = torch.stack([READY, home, READY])
+    small = torch.full((3, 6), 0.01, dtype=torch.float64)
+    out, info = f(q, small)
+    assert info["emergency_stop"].tolist() == [False, True, False]
+    q2 = torch.stack([READY, READY, READY])  # row 1 is back in a regular pose
+    out, info = f(q2, small)
+    assert info["emergency_stop"].tolist() == [False, True, False]
+    assert bool((out[1] == 0).all()) and bool((out[0] != 0).any())
+    f.reset(torch.tensor([False, True, False]))
+    out, info = f(q2, small)
+    assert info["emergency_stop"].tolist() == [False, False, False] and bool((out[1] != 0).any())
+    f(q, small)
+    f.reset()
+    assert not bool(f.latched.any())
+
+
+def test_explicit_latch_leaves_the_buffer_alone():
+    f = make()
+    q = torch.stack([READY, READY])
+    latch = torch.tensor([True, False])
+    out, info = f(q, torch.full((2, 6), 0.01, dtype=torch.float64), latched=latch)
+    assert info["emergency_stop"].tolist() == [True, False]
+    assert bool((out[0] == 0).all()) and f.latched.numel() == 0
+
+
+def test_batch_size_change_needs_a_reset():
+    f = make()
+    home = torch.tensor(KIN.model.poses["home"], dtype=torch.float64)
+    f(home.expand(2, 6), torch.zeros(2, 6, dtype=torch.float64))
+    with pytest.raises(RuntimeError, match="reset"):
+        f(READY.expand(3, 6), torch.zeros(3, 6, dtype=torch.float64))
+    f.reset()
+    out, _ = f(READY.expand(3, 6), torch.zeros(3, 6, dtype=torch.float64))
+    assert out.shape == (3, 6)
+
+
+def grad_mu(q):
+    q = q.clone().requires_grad_()
+    mu = KIN.metrics(q).manipulability
+    (g,) = torch.autograd.grad(mu.sum(), q)
+    return mu.detach(), g
+
+
+def near_warning_pose(target):
+    """A pose of the ready family whose manipulability is ``target``, found by bisection on the elbow."""
+    lo, hi = 0.05, float(READY[2])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        q = READY.clone()
+        q[2] = mid
+        lo, hi = (lo, mid) if KIN.metrics(q).manipulability > target else (mid, hi)
+    q = READY.clone()
+    q[2] = hi
+    return q
+
+
+def test_barrier_limits_the_approach_and_lets_the_arm_leave():
+    f = make()
+    mu_w = TH.mu_warning
+    for target in (1.3 * mu_w, 0.7 * mu_w):  # above the warning threshold and inside the warning band
+        q = near_warning_pose(target).unsqueeze(0)
+        mu, g = grad_mu(q)
+        toward = -0.3 * g / g.norm()
+        away = 0.3 * g / g.norm()
+        f.reset()
+        out, info = f(q, toward)
+        bound = -f.barrier_rate * torch.clamp(mu - mu_w, min=0.0)
+        assert bool(info["barrier_active"].item())
+        assert (g * out).sum().item() >= bound.item() - 1e-12
+        f.reset()
+        out, info = f(q, away)
+        assert not bool(info["barrier_active"].item())
+        scale = info["response_scale"]
+        assert torch.allclose(out, away * scale, atol=1e-12) and (g * out).sum().item() > 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(batch=batches(values=st.floats(-5.0, 5.0)))
+def test_barrier_constraint_holds_after_the_limits(filters, batch):
+    f = filters["default"]
+    f.reset()
+    q, qd_cmd = batch
+    out, _ = f(q, qd_cmd)
+    mu, g = KIN.module.manipulability_and_grad(q)
+    bound = -f.barrier_rate * torch.clamp(mu - TH.mu_warning, min=0.0)
+    assert bool(((g * out).sum(-1) >= bound - 1e-9).all())
+
+
+def test_scripted_filter_equals_eager():
+    eager, scripted = make(), torch.jit.script(make())
+    torch.manual_seed(1)
+    q = READY + torch.randn(32, 6, dtype=torch.float64)
+    qd = 2.0 * torch.randn(32, 6, dtype=torch.float64)
+    qd[3, 1] = math.nan
+    a, ia = eager(q, qd)
+    b, ib = scripted(q, qd)
+    assert torch.allclose(a, b, atol=1e-12)
+    assert ia.keys() == ib.keys() and all(torch.equal(ia[k], ib[k]) for k in ia)
+    scripted.reset()
+    assert not bool(scripted.latched.any())
+
+
+def test_dtypes_shapes_and_gradients():
+    f = make()
+    q = (READY + 0.2 * torch.randn(4, 5, 6, dtype=torch.float64)).float()
+    qd = torch.randn(4, 5, 6, requires_grad=True)
+    out, info = f(q, qd)
+    assert out.dtype == torch.float32 and out.shape == (4, 5, 6)
+    assert all(v.shape == (4, 5) for v in info.values())
+    out.sum().backward()
+    assert torch.isfinite(qd.grad).all()
+
+
+def test_default_builds_the_configured_filter():
+    f = SafetyFilter.default("ur10", dt=0.05)
+    assert f.dt == 0.05 and f.barrier and not f.use_class_scale
+    assert SafetyFilter.default("ur10e").dt == load_safety_config().filter.dt
