@@ -1,0 +1,19 @@
+# Reach a target position with tool0 anywhere in the UR10's workspace (Base frame, m, s).
+# The reward is the paper's eq. (4): R = R_distance + R_success + R_progress - P_singularity - P_velocity,
+# each term a pure function in ur10rl/envs/rewards.py, weighted here.
+name: reach3d
+dt: 0.05                  # s, control period of the policy (20 Hz); the command is held for dt
+horizon_s: 10.0           # s of robot time before truncation
+success_tolerance: 0.02   # m, TCP-to-target distance that counts as reached
+plane: null               # null: 3D targets; "xz": start and target TCP in the plane y = 0 (the paper's setting)
+min_target_distance: 0.05 # m, targets at least this far from the start TCP
+min_tcp_height: 0.05      # m, start and target TCP at z >= this
+curriculum_radius: null   # m, targets within this distance of the start TCP; null = whole workspace
+collision_free_samples: true  # no start or target configuration in self-collision (URDF geometry, PyBullet)
+weights:
+  distance: 0.5           # R_distance = -w * ||target - tcp|| (per step)
+  success: 10.0           # R_success  = w on the step the target is reached
+  progress: 10.0          # R_progress = w * (previous distance - distance), potential-based
+  singularity: 0.5        # P_singularity = w * (1 - soft fuzzy safety score)
+  velocity: 0.01          # P_velocity = w * mean((qd_cmd / qd_max)^2)
+  stop: 10.0              # penalty on an emergency stop, protective stop or collision (terminal)

@@ -1,0 +1,79 @@
+"""Typed schemas of the env and task configs (``conf/env/*.yaml``, ``conf/task/*.yaml``).
+
+OmegaConf merges each YAML into its dataclass, so an unknown key or a value of the wrong type is an
+error that names it. Values are read, never written back; derived values are properties.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+__all__ = ["EnvConfig", "Plane", "RewardWeights", "TaskConfig"]
+
+
+class Plane(StrEnum):
+    """Where start and target TCPs may lie."""
+
+    xz = "xz"
+
+
+@dataclass
+class RewardWeights:
+    """Weights of the reward terms of eq. (4) (see ``ur10rl/envs/rewards.py``)."""
+
+    distance: float = 0.5
+    success: float = 10.0
+    progress: float = 10.0
+    singularity: float = 0.5
+    velocity: float = 0.01
+    stop: float = 10.0
+
+
+@dataclass
+class TaskConfig:
+    """The reach task, shared by every simulator. Units: m, s; frame: controller Base frame."""
+
+    name: str = "reach3d"
+    dt: float = 0.05
+    horizon_s: float = 10.0
+    success_tolerance: float = 0.02
+    plane: Plane | None = None
+    min_target_distance: float = 0.05
+    min_tcp_height: float = 0.05
+    curriculum_radius: float | None = None
+    collision_free_samples: bool = True
+    weights: RewardWeights = field(default_factory=RewardWeights)
+
+    @property
+    def horizon_steps(self) -> int:
+        return max(1, round(self.horizon_s / self.dt))
+
+    def validate(self) -> TaskConfig:
+        checks = {
+            "dt": self.dt > 0,
+            "horizon_s": self.horizon_s >= self.dt,
+            "success_tolerance": self.success_tolerance > 0,
+            "min_target_distance": self.min_target_distance >= 0,
+            "curriculum_radius": self.curriculum_radius is None
+            or self.curriculum_radius > self.min_target_distance,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"task config: invalid {', '.join(bad)} in {self}")
+        return self
+
+
+@dataclass
+class EnvConfig:
+    """A simulator: ``kinematic`` (batched tensors) or ``pybullet`` (worlds in worker processes)."""
+
+    name: str = "kinematic"
+    num_envs: int = 4096
+    num_workers: int = 2
+    arms_per_world: int = 16
+    physics_hz: float = 240.0
+    self_collision: bool = True
+    gui: bool = False  # PyBullet GUI (needs a display) instead of DIRECT
+    device: str = "cpu"
+    seed: int = 0

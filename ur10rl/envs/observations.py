@@ -1,0 +1,63 @@
+"""The policy's observation vector of the reach task: what the paper names plus what helps learning.
+
+Layout (float32, ``OBSERVATION_LAYOUT``), Base frame, unitless after scaling:
+
+    q_frac        (6)  q / q_max: where each joint stands within its +-limit (sin/cos alone hide the
+                       +-2 pi limits, and arms then pin themselves against one: REFERENCE §5)
+    sin_q, cos_q  (12) joint positions
+    qd_frac       (6)  qd / qd_max
+    target        (3)  m
+    tcp           (3)  m
+    to_target     (3)  target - tcp, m
+    distance      (1)  m
+    log_mu        (1)  log10(manipulability), /3 (spans decades)
+    log_kappa     (1)  log10(condition number), /3
+    sigma_min     (1)  smallest singular value
+    fuzzy_score   (1)  soft fuzzy safety score in [0, 1]
+    time_left     (1)  fraction of the horizon left
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from ur10rl.kinematics import Kinematics, Metrics
+
+__all__ = ["OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "build_observation"]
+
+OBSERVATION_LAYOUT = (
+    ("q_frac", 6), ("sin_q", 6), ("cos_q", 6), ("qd_frac", 6), ("target", 3), ("tcp", 3),
+    ("to_target", 3), ("distance", 1), ("log_mu", 1), ("log_kappa", 1), ("sigma_min", 1),
+    ("fuzzy_score", 1), ("time_left", 1),
+)  # fmt: skip
+OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_LAYOUT)
+
+
+def build_observation(
+    kin: Kinematics,
+    q: Tensor,
+    qd: Tensor,
+    target: Tensor,
+    tcp: Tensor,
+    metrics: Metrics,
+    fuzzy_score: Tensor,
+    time_left: Tensor,
+) -> Tensor:
+    """(N, OBSERVATION_SIZE) float32 from the arm state (rad, rad/s) and the task (m)."""
+    to_target = target - tcp
+    scalars = torch.stack(
+        [
+            torch.log10(metrics.manipulability.clamp_min(1e-6)) / 3.0,
+            torch.log10(metrics.condition_number) / 3.0,
+            metrics.sigma_min,
+            fuzzy_score.to(q.dtype),
+            time_left,
+        ],
+        -1,
+    )
+    parts = [
+        q / kin.q_max, torch.sin(q), torch.cos(q), qd / kin.qd_max, target, tcp, to_target,
+        to_target.norm(dim=-1, keepdim=True), scalars,
+    ]  # fmt: skip
+    return torch.cat(parts, -1).float()

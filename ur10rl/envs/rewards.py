@@ -1,0 +1,35 @@
+"""Reward terms of the reach task, eq. (4).
+
+R = R_distance + R_success + R_progress - P_singularity - P_velocity (minus a terminal stop penalty).
+
+Each term is a pure function of the step's quantities returning an unweighted (B,) tensor, named
+``<quantity>_<kernel>``; weights live in ``conf/task/*.yaml`` and every term is logged on its own.
+P_singularity and P_velocity come from the safety layer (``ur10rl.safety.shaping``).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+__all__ = ["reach_success_bonus", "stop_indicator", "tcp_distance_l2", "tcp_progress_delta"]
+
+
+def tcp_distance_l2(distance: Tensor) -> Tensor:
+    """R_distance: minus the TCP-to-target distance (m), (B,)."""
+    return -distance
+
+
+def reach_success_bonus(success: Tensor) -> Tensor:
+    """R_success: 1 on the step the target is reached, (B,)."""
+    return success.to(torch.get_default_dtype())
+
+
+def tcp_progress_delta(previous_distance: Tensor, distance: Tensor) -> Tensor:
+    """R_progress: how much closer the TCP came this step (m), a potential-based shaping term, (B,)."""
+    return previous_distance - distance
+
+
+def stop_indicator(emergency: Tensor, protective: Tensor, collision: Tensor) -> Tensor:
+    """1 where the episode ended in an emergency stop, a protective stop or a collision, (B,)."""
+    return (emergency | protective | collision).to(torch.get_default_dtype())
