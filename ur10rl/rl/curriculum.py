@@ -1,0 +1,90 @@
+"""Curriculum over target radii: the paper's Algorithm 3, with its success bug fixed.
+
+Stages (``conf/curriculum/*.yaml``) are (radius, threshold) pairs; radius None is the whole
+workspace. A stage advances when the mean success of the last ``window`` *finished* episodes reaches
+its threshold; the window is then cleared and the event logged. An episode is a success only if the
+target was reached (the paper's line 13 also counted a timeout as a success; we don't).
+
+With N parallel envs, episodes finish many at a time: the window holds the last ``window`` episodes
+in the order they finished (time step, then env index), whichever envs they came from.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+__all__ = ["Curriculum", "CurriculumConfig", "Stage"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Stage:
+    radius: float | None  # m; None = whole workspace
+    threshold: float  # success rate over the window that advances past this stage
+
+
+@dataclass
+class CurriculumConfig:
+    name: str = "paper"
+    window: int = 20
+    stages: list[Stage] = field(default_factory=lambda: [Stage(None, 1.0)])
+
+
+class Curriculum:
+    """Tracks the stage; ``record`` takes the success flags of episodes that just finished."""
+
+    def __init__(self, cfg: CurriculumConfig) -> None:
+        if not cfg.stages:
+            raise ValueError("curriculum needs at least one stage")
+        if cfg.window < 1:
+            raise ValueError(f"curriculum window must be >= 1, got {cfg.window}")
+        for i, s in enumerate(cfg.stages):
+            if not 0.0 < s.threshold <= 1.0:
+                raise ValueError(f"curriculum stage {i + 1}: threshold {s.threshold} not in (0, 1]")
+            if s.radius is not None and s.radius <= 0:
+                raise ValueError(f"curriculum stage {i + 1}: radius {s.radius} must be > 0 m")
+        self.cfg = cfg
+        self.stage = 0
+        self.window: deque[bool] = deque(maxlen=cfg.window)
+        self.events: list[dict[str, Any]] = []
+
+    @property
+    def radius(self) -> float | None:
+        return self.cfg.stages[self.stage].radius
+
+    @property
+    def is_last(self) -> bool:
+        return self.stage == len(self.cfg.stages) - 1
+
+    def record(self, success: torch.Tensor, step: int = 0) -> bool:
+        """Add finished episodes' successes (flattened in finishing order); True if the stage advanced."""
+        advanced = False
+        for ok in success.reshape(-1).tolist():
+            self.window.append(bool(ok))
+            full = len(self.window) == self.cfg.window
+            if full and not self.is_last and self.mean() >= self.cfg.stages[self.stage].threshold:
+                self.stage += 1
+                self.window.clear()
+                self.events.append({"step": step, "stage": self.stage + 1, "radius": self.radius})
+                log.info("Advanced to curriculum stage %d (radius %s m)", self.stage + 1, self.radius)
+                advanced = True
+        return advanced
+
+    def mean(self) -> float:
+        return sum(self.window) / len(self.window) if self.window else 0.0
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"stage": self.stage, "window": list(self.window), "events": list(self.events)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if not 0 <= state["stage"] < len(self.cfg.stages):
+            raise ValueError(f"checkpoint curriculum stage {state['stage']} does not exist in this config")
+        self.stage = int(state["stage"])
+        self.window = deque((bool(x) for x in state["window"]), maxlen=self.cfg.window)
+        self.events = list(state["events"])
