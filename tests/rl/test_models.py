@@ -37,3 +37,13 @@ def test_actor_outputs_bounded_actions_and_critic_values():
     assert out["state_value"].shape == (7, 1) and "action_log_prob" in out.keys()
     # the normalizer is shared: one set of statistics travels with both networks
     assert actor.module[0].module[0] is norm and critic.module[0] is norm
+
+
+def test_running_norm_updates_its_buffers_in_place():
+    # collectors and exported policies may hold views of the same tensors: updates must reach them
+    norm = RunningNorm(2)
+    views = [norm.mean, norm.var, norm.count]
+    pointers = [t.data_ptr() for t in views]
+    norm.update(torch.tensor([[1.0, 2.0], [3.0, 6.0]]))
+    assert [t.data_ptr() for t in (norm.mean, norm.var, norm.count)] == pointers
+    assert torch.allclose(views[1], torch.tensor([1.0, 4.0], dtype=torch.float64))

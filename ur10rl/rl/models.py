@@ -40,9 +40,11 @@ class RunningNorm(nn.Module):
         mean, var = x.mean(0), x.var(0, unbiased=False)
         total = self.count + n
         delta = mean - self.mean
-        self.mean += delta * n / total
-        self.var = (self.var * self.count + var * n + delta.square() * self.count * n / total) / total
-        self.count.fill_(total)
+        # in place: collectors and exported copies may share these tensors
+        new_var = (self.var * self.count + var * n + delta.square() * self.count * n / total) / total
+        self.mean.add_(delta * n / total)
+        self.var.copy_(new_var)
+        self.count.copy_(total)
 
     def forward(self, x: Tensor) -> Tensor:
         z = (x - self.mean.to(x.dtype)) / torch.sqrt(self.var.to(x.dtype) + self.eps)
