@@ -11,10 +11,10 @@ Usage: python scripts/bench_envs.py [--seconds 3] [--skip-pybullet]
 from __future__ import annotations
 
 import argparse
-import platform
 import time
 
 import torch
+from benchmachine import machine
 
 from ur10rl.envs import make_env
 
@@ -41,7 +41,7 @@ def main() -> None:
     parser.add_argument("--skip-pybullet", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(2)
-    print(f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, 2 threads")
+    print(f"machine: {machine()}")
     print(f"{'env':10} {'config':>14} | {'env-steps/s':>12} | {'x baseline':>10}")
     base = None
     for n in KINEMATIC:

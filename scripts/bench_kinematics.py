@@ -13,25 +13,15 @@ from __future__ import annotations
 
 import argparse
 import math
-import platform
 import statistics
 import time
 
 import torch
+from benchmachine import machine
 
 from ur10rl.kinematics import load_kinematics
 
 SIZES = (1, 64, 1024, 16384)
-
-
-def machine() -> str:
-    cpu = platform.processor() or "cpu"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}, {torch.get_num_threads()} torch threads, torch {torch.__version__}"
 
 
 def median_seconds(fn, budget_s: float = 0.4, min_reps: int = 5) -> float:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import platform
 import statistics
 import time
 import warnings
@@ -25,22 +24,13 @@ import warnings
 import numpy as np
 import torch
 import yaml
+from benchmachine import machine
 from omegaconf import OmegaConf
 
 from ur10rl.paths import conf_dir
 from ur10rl.safety import CLASSES, FuzzySafety, SafetyFilter, load_safety_config
 
 BATCH = 65536
-
-
-def machine() -> str:
-    cpu = platform.processor() or "cpu"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}, {torch.get_num_threads()} torch thread(s), torch {torch.__version__}"
 
 
 def timed(fn, budget_s: float, min_reps: int = 3) -> list[float]:
