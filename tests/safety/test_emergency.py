@@ -97,11 +97,9 @@ def test_scripted_equals_eager():
     kappa = 10 ** (torch.rand(200) * 3)
     qd = torch.randn(200, 6)
     a, b = emergency_response(mu, kappa, qd), scripted(mu, kappa, qd, th)
-    assert (
-        torch.equal(a.response, b.response)
-        and torch.equal(a.scale, b.scale)
-        and torch.equal(a.rate_hz, b.rate_hz)
-    )
+    assert torch.equal(a.response, b.response)
+    assert torch.equal(a.scale, b.scale)
+    assert torch.equal(a.rate_hz, b.rate_hz)
 
 
 def test_response_is_ordered_by_severity():
