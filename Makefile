@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint format bench urdf clean
+.PHONY: install test lint format bench train urdf clean
 
 install: $(STAMP)
 
@@ -25,6 +25,10 @@ format: install
 test: lint
 	$(PY) scripts/make_urdf.py --check
 	$(PY) -m pytest -q
+
+# The main job: PPO with the paper's curriculum on the kinematic env, then a held-out evaluation.
+train: install
+	$(VENV)/bin/ur10rl-train $(ARGS)
 
 bench: install
 	@for b in scripts/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -64,3 +64,24 @@ def test_radius_below_the_minimum_distance_is_rejected(sampler):
     q, tcp = sampler.configurations(4, torch.Generator().manual_seed(4))
     with pytest.raises(ValueError, match="radius"):
         sampler.targets(q, tcp, 0.04, torch.Generator())
+
+
+def test_pairs_redraw_a_start_that_has_no_target(sampler, monkeypatch):
+    # the first start gets no target (as if boxed in by singular or colliding neighbours): pairs()
+    # must replace that start, and every pair it returns must still be valid
+    real = sampler.targets
+    calls = []
+
+    def first_fails(q, tcp, radius, generator, rounds=200, strict=True):
+        target, found = real(q, tcp, radius, generator, rounds=rounds, strict=False)
+        if not calls:
+            found[0] = False
+        calls.append(q.clone())
+        return target, found
+
+    monkeypatch.setattr(sampler, "targets", first_fails)
+    q, target = sampler.pairs(8, 0.1, torch.Generator().manual_seed(5))
+    assert len(calls) == 2 and calls[1].shape == (1, 6)  # one start redrawn
+    assert not torch.equal(q[0], calls[0][0])
+    d = (target - sampler.kin.forward(q)[:, :3, 3]).norm(dim=-1)
+    assert bool(((d >= 0.05) & (d <= 0.1)).all())

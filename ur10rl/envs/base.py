@@ -152,8 +152,7 @@ class ReachEnv(EnvBase):
             order = (torch.arange(k, device=self.device) + self._eval_next) % m
             self._eval_next = (self._eval_next + k) % m
             return self._eval_starts[order], self._eval_targets[order]
-        q, tcp = self.sampler.configurations(k, self._rng)
-        return q, self.sampler.targets(q, tcp, self.curriculum_radius, self._rng)
+        return self.sampler.pairs(k, self.curriculum_radius, self._rng)
 
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         n = self.batch_size[0]

@@ -89,10 +89,34 @@ class ReachSampler:
                 return q, tcp
         raise RuntimeError(f"could not sample {n} valid start configurations in {_MAX_ROUNDS} rounds")
 
+    def pairs(self, n: int, radius: float | None, generator: torch.Generator) -> tuple[Tensor, Tensor]:
+        """n (start configuration (n, 6), target (n, 3)) pairs; a start without a target is redrawn."""
+        q, tcp = self.configurations(n, generator)
+        target, found = self.targets(q, tcp, radius, generator, rounds=20, strict=False)
+        for _ in range(_MAX_ROUNDS):
+            if bool(found.all()):
+                return q, target
+            idx = (~found).nonzero().squeeze(-1)
+            q[idx], tcp[idx] = self.configurations(idx.numel(), generator)
+            target[idx], found[idx] = self.targets(
+                q[idx], tcp[idx], radius, generator, rounds=20, strict=False
+            )
+        raise RuntimeError(f"could not sample {n} start/target pairs within {radius} m")
+
     def targets(
-        self, q_start: Tensor, tcp_start: Tensor, radius: float | None, generator: torch.Generator
-    ) -> Tensor:
-        """One target (n, 3) per start: the TCP of a valid configuration, within ``radius`` if set."""
+        self,
+        q_start: Tensor,
+        tcp_start: Tensor,
+        radius: float | None,
+        generator: torch.Generator,
+        rounds: int = _MAX_ROUNDS,
+        strict: bool = True,
+    ):
+        """One target (n, 3) per start: the TCP of a valid configuration, within ``radius`` if set.
+
+        With ``strict=False`` returns (target, found (n,) bool) instead of raising for starts that
+        got no target in ``rounds`` rounds (a start boxed in by singular or colliding neighbours).
+        """
         n = q_start.shape[0]
         if radius is not None and radius <= self.min_target_distance:
             raise ValueError(
@@ -100,7 +124,7 @@ class ReachSampler:
             )
         target = torch.empty_like(tcp_start)
         todo = torch.arange(n, device=q_start.device)
-        for _ in range(_MAX_ROUNDS):
+        for _ in range(rounds):
             k = todo.numel()
             if radius is None:
                 cand, cand_tcp = self.configurations(k, generator)
@@ -130,5 +154,11 @@ class ReachSampler:
             target[todo[found]] = cand_tcp[first[found]]
             todo = todo[~found]
             if todo.numel() == 0:
-                return target
-        raise RuntimeError(f"could not sample targets within {radius} m for {todo.numel()} starts")
+                break
+        if strict and todo.numel():
+            raise RuntimeError(f"could not sample targets within {radius} m for {todo.numel()} starts")
+        if strict:
+            return target
+        missing = torch.zeros(n, dtype=torch.bool, device=q_start.device)
+        missing[todo] = True
+        return target, ~missing

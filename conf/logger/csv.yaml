@@ -1,0 +1,2 @@
+# metrics.csv-style scalars in the run directory: no account, no network.
+name: csv

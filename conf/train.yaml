@@ -1,0 +1,31 @@
+# ur10rl-train: PPO with curriculum on the reach task. One group per concern; override from the CLI.
+defaults:
+  - train_schema
+  - robot: ur10
+  - env: kinematic
+  - task: reach3d
+  - algo: ppo
+  - curriculum: paper
+  - logger: csv
+  - _self_
+  - optional experiment: null
+
+# With 4096 parallel envs the paper's window of 20 finished episodes fills with the first quick
+# finishers of one batch and skips stages on noise: the trainer's default window is one episode per env.
+curriculum:
+  window: 4096
+
+seed: 0
+total_frames: 60000000
+time_budget_s: 840          # s of wall time for the PPO iterations (make train: <= 15 min in all)
+checkpoint_every: 10        # iterations
+eval_episodes: 1000         # held-out episodes at the end, whole workspace
+eval_seed: 12345            # never used for training
+resume: null
+
+hydra:
+  run:
+    dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/train/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_seed${seed}

@@ -1,0 +1,143 @@
+"""ur10rl-train: config composition, bad configs, an end-to-end smoke run, resume, the divergence guard."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from tensordict import TensorDict
+
+from ur10rl.paths import conf_dir
+from ur10rl.rl.config import register_schemas
+
+register_schemas()
+GROUPS = {
+    "robot": ["ur10", "ur10e"],
+    "env": ["kinematic", "pybullet"],
+    "task": ["reach3d", "paper_xz"],
+    "curriculum": ["paper", "none"],
+    "logger": ["csv", "wandb"],
+    "experiment": ["smoke"],
+}
+TINY = ["experiment=smoke", "env.num_envs=64", "algo.frames_per_batch=2048", "total_frames=6144",
+        "eval_episodes=16", "checkpoint_every=1"]  # fmt: skip
+
+
+def composed(overrides: list[str]):
+    from ur10rl.cli.train import _config
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        return _config(compose("train", overrides=overrides))
+
+
+@pytest.mark.parametrize(("group", "option"), [(g, o) for g, opts in GROUPS.items() for o in opts])
+def test_every_config_option_composes_and_validates(group, option):
+    cfg = composed([f"{group}={option}"])
+    assert cfg.robot["name"] in ("ur10", "ur10e") and cfg.env.name in ("kinematic", "pybullet")
+
+
+def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ur10rl.cli.train", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+
+
+@pytest.mark.parametrize("bad", ["algo.lrr=1e-3", "algo.minibatches=7", "algo.lr=fast"])
+def test_a_bad_override_fails_in_one_line_and_writes_nothing(tmp_path, bad):
+    out = run_cli([bad, f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    assert out.returncode != 0
+    assert ("lrr" in out.stderr) or ("minibatches" in out.stderr) or ("lr" in out.stderr)
+    assert not (tmp_path / "run").exists()
+
+
+def test_smoke_run_end_to_end_and_resume(tmp_path):
+    from ur10rl.cli.train import train
+    from ur10rl.rl.checkpoint import load_checkpoint
+
+    run = tmp_path / "run"
+    run.mkdir()
+    result = train(composed(TINY), run)
+    for name in ("checkpoint.pt", "eval.json", "training.png"):
+        assert (run / name).is_file(), name
+    assert (run / "metrics" / "scalars" / "success_rate.csv").is_file()
+    assert 0.0 <= result["success_rate"] <= 1.0 and result["episodes"] == 16
+    state = load_checkpoint(run)
+    assert state["trainer"]["frames"] == 6144 and state["trainer"]["iteration"] == 3
+    # resume: counters and curriculum continue from the checkpoint
+    resumed = train(composed([*TINY, "total_frames=10240", f"resume={run}"]), run)
+    state2 = load_checkpoint(run)
+    assert state2["trainer"]["frames"] == 10240 and state2["trainer"]["iteration"] == 5
+    assert state2["trainer"]["curriculum"]["stage"] >= state["trainer"]["curriculum"]["stage"]
+    assert len(state2["rows"]) == 5 and 0.0 <= resumed["success_rate"] <= 1.0
+
+
+def test_updates_fit_the_critic_to_a_fixed_batch():
+    from ur10rl.envs import make_env
+    from ur10rl.rl.curriculum import Curriculum, CurriculumConfig
+    from ur10rl.rl.ppo import PPOConfig, PPOTrainer
+
+    torch.manual_seed(0)
+    env = make_env("kinematic", num_envs=128, seed=0)
+    trainer = PPOTrainer(
+        env, PPOConfig(frames_per_batch=4096, epochs=2, minibatches=2), Curriculum(CurriculumConfig())
+    )
+    fixed = trainer.collect()
+    with torch.no_grad():
+        trainer.gae(fixed)
+        target = fixed["value_target"].clone()
+
+        def critic_error() -> float:
+            return float((trainer.critic(fixed.clone())["state_value"] - target).square().mean())
+
+        before = critic_error()
+    for _ in range(6):  # PPO updates on the same data: the critic must fit its value targets
+        trainer.update(fixed.exclude("advantage", "value_target", "state_value", ("next", "state_value")))
+    with torch.no_grad():
+        after = critic_error()
+    assert after < 0.9 * before, (before, after)
+
+
+def test_divergence_guard_skips_a_non_finite_update_and_restores_the_weights():
+    from ur10rl.envs import make_env
+    from ur10rl.rl.curriculum import Curriculum, CurriculumConfig
+    from ur10rl.rl.ppo import PPOConfig, PPOTrainer
+
+    env = make_env("kinematic", num_envs=32, seed=0)
+    trainer = PPOTrainer(
+        env, PPOConfig(frames_per_batch=512, epochs=1, minibatches=1), Curriculum(CurriculumConfig())
+    )
+    batch = trainer.collect()
+    batch["next", "reward"][0, 0] = float("nan")
+    before = {k: v.clone() for k, v in trainer.loss.state_dict().items()}
+    stats = trainer.update(batch)
+    assert stats.get("diverged") == 1.0 and trainer.skipped_updates == 1
+    after = trainer.loss.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before)
+
+
+def test_wandb_offline_writes_its_run_files(tmp_path, monkeypatch):
+    pytest.importorskip("wandb")
+    from ur10rl.cli.train import _logger
+
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    cfg = composed(["logger=wandb"])
+    tracker = _logger(cfg, tmp_path)
+    tracker.log_scalar("success_rate", 0.5, step=1)
+    tracker.experiment.finish()
+    assert list(tmp_path.rglob("*.wandb")), list(tmp_path.rglob("*"))
+
+
+def test_curriculum_events_are_in_finishing_order():
+    from ur10rl.rl.curriculum import Curriculum, CurriculumConfig, Stage
+
+    c = Curriculum(CurriculumConfig(window=2, stages=[Stage(0.1, 1.0), Stage(None, 1.0)]))
+    # (time, env) layout as in a batch: env 0 succeeds at t=1, env 1 fails at t=0 -> order: fail, success
+    done = torch.tensor([[False, True], [True, False]])  # (env, time)
+    success = torch.tensor([[False, True], [False, False]])
+    c.record(success.transpose(0, 1)[done.transpose(0, 1)])
+    assert list(c.window) == [False, True]
+    assert TensorDict({}, []).is_empty()

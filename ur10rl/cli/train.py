@@ -1,0 +1,156 @@
+"""``ur10rl-train``: PPO with curriculum stages on the reach task (what ``make train`` runs).
+
+    ur10rl-train                                   # conf/train.yaml
+    ur10rl-train experiment=smoke                  # a small end-to-end run
+    ur10rl-train env=pybullet algo.lr=3e-4 logger=wandb seed=3
+    ur10rl-train -m seed=0,1,2                     # one self-contained directory per run
+    ur10rl-train resume=outputs/train/<run>        # continue from its checkpoint
+
+Every run directory holds the resolved config, metrics.csv, checkpoint.pt, training.png and eval.json;
+the last line printed is the held-out success rate.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from ur10rl.paths import conf_dir
+from ur10rl.rl.config import TrainConfig, register_schemas
+
+log = logging.getLogger("ur10rl.train")
+register_schemas()
+
+
+def _config(cfg: DictConfig) -> TrainConfig:
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)).validate()
+
+
+def _logger(cfg: TrainConfig, out: Path):
+    from torchrl.record.loggers import CSVLogger, WandbLogger
+
+    if cfg.logger.name == "wandb":
+        return WandbLogger(exp_name=out.name, offline=not cfg.logger.online, save_dir=str(out),
+                           project=cfg.logger.project)  # fmt: skip
+    return CSVLogger(exp_name="metrics", log_dir=str(out))
+
+
+def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
+    """The whole job: envs, PPO iterations with checkpoints, plots, held-out evaluation."""
+    from tqdm import tqdm
+
+    from ur10rl.envs import make_env_from_config
+    from ur10rl.rl.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+    from ur10rl.rl.curriculum import Curriculum
+    from ur10rl.rl.ppo import PPOTrainer
+    from ur10rl.rl.report import plot_training
+
+    torch.manual_seed(cfg.seed)
+    robot = str(cfg.robot.get("name", "ur10"))
+    env = make_env_from_config(cfg.env, cfg.task, robot)
+    trainer = PPOTrainer(env, cfg.algo, Curriculum(cfg.curriculum), device=cfg.env.device)
+    rows: list[dict[str, float]] = []
+    if cfg.resume is not None:
+        state = load_checkpoint(cfg.resume)
+        trainer.load_state_dict(state["trainer"])
+        set_rng_state(state["rng"])
+        if state.get("env_rng") is not None and hasattr(env, "_rng"):
+            env._rng.set_state(state["env_rng"])
+        rows = state["rows"]
+        log.info("resumed from %s at %d frames", cfg.resume, trainer.frames)
+    stop = {"signal": None}
+
+    def _on_signal(signum, _frame):
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    tracker = _logger(cfg, out)
+    ckpt = out / "checkpoint.pt"
+    started = time.perf_counter()
+
+    def checkpoint() -> None:
+        resolved = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
+        env_rng = env._rng.get_state() if hasattr(env, "_rng") else None  # ParallelEnv workers keep their own
+        state = {"trainer": trainer.state_dict(), "rng": rng_state(), "env_rng": env_rng, "rows": rows}
+        save_checkpoint(ckpt, state | {"config": resolved})
+
+    bar = tqdm(
+        total=cfg.total_frames, initial=trainer.frames, unit="frame", unit_scale=True, dynamic_ncols=True
+    )
+    try:
+        while trainer.frames < cfg.total_frames and stop["signal"] is None:
+            if cfg.time_budget_s is not None and time.perf_counter() - started > cfg.time_budget_s:
+                break
+            stats = trainer.iteration_step()
+            rows.append(stats)
+            for key, value in stats.items():
+                tracker.log_scalar(key, value, step=int(stats["frames"]))
+            bar.update(int(stats["frames"]) - bar.n)
+            bar.set_postfix(success=f"{stats.get('success_rate', 0):.2f}", stage=int(stats["stage"]),
+                            fps=f"{stats['fps']:.0f}")  # fmt: skip
+            if trainer.iteration % cfg.checkpoint_every == 0:
+                checkpoint()
+    finally:
+        bar.close()
+        checkpoint()
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    if stop["signal"] is not None:
+        log.warning("stopped by signal %d; checkpoint at %s", stop["signal"], ckpt)
+        env.close()
+        sys.exit(128 + stop["signal"])
+    events = [e["step"] for e in trainer.curriculum.events]
+    plot_training(rows, events, out)
+    env.close()
+    held_out = _held_out(cfg, robot, trainer.actor)
+    (out / "eval.json").write_text(
+        json.dumps({"held_out": held_out, "curriculum": trainer.curriculum.events}, indent=2)
+    )
+    return held_out
+
+
+def _held_out(cfg: TrainConfig, robot: str, actor) -> dict[str, float]:
+    """Episodes from the whole workspace on a seed the training never used (kinematic simulator)."""
+    from dataclasses import replace
+
+    from ur10rl.envs import make_env_from_config
+    from ur10rl.rl.report import evaluate_policy
+
+    env_cfg = replace(cfg.env, name="kinematic", num_envs=cfg.eval_episodes, seed=cfg.eval_seed)
+    env = make_env_from_config(env_cfg, replace(cfg.task, curriculum_radius=None), robot)
+    try:
+        return evaluate_policy(env, actor)
+    finally:
+        env.close()
+
+
+@hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")
+def main(raw: DictConfig) -> None:
+    out = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        cfg = _config(raw)
+    except Exception as err:  # a bad value: one line, nonzero exit, nothing left behind
+        shutil.rmtree(out, ignore_errors=True)
+        print(f"ur10rl-train: invalid config: {err}", file=sys.stderr)
+        sys.exit(2)
+    if cfg.resume is not None:
+        from ur10rl.rl.checkpoint import find_checkpoint
+
+        out = find_checkpoint(cfg.resume).parent
+    result = train(cfg, out)
+    print(f"held-out success rate: {result['success_rate']:.3f} over {int(result['episodes'])} episodes "
+          f"({int(result['emergency_or_protective_stops'])} stops), run dir {out}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""The training config's schema (``conf/train.yaml`` and its groups), registered in Hydra's ConfigStore.
+
+Hydra merges the YAML into these dataclasses, so an unknown key or a value of the wrong type fails
+before anything is written; ``validate`` checks the values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from ur10rl.envs.config import EnvConfig, TaskConfig
+from ur10rl.rl.curriculum import CurriculumConfig
+from ur10rl.rl.ppo import PPOConfig
+
+__all__ = ["LoggerConfig", "TrainConfig", "register_schemas"]
+
+LOGGERS = ("csv", "wandb")
+
+
+@dataclass
+class LoggerConfig:
+    """Experiment tracking: ``csv`` (no account, no network) or ``wandb`` (offline without an API key)."""
+
+    name: str = "csv"
+    project: str = "ur10rl"
+    online: bool = False
+
+
+@dataclass
+class TrainConfig:
+    robot: dict[str, Any] = field(default_factory=dict)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    algo: PPOConfig = field(default_factory=PPOConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    seed: int = 0
+    total_frames: int = 20_000_000
+    time_budget_s: float | None = None  # stop collecting after this much wall time
+    checkpoint_every: int = 10  # iterations
+    eval_episodes: int = 500  # held-out episodes at the end, whole workspace
+    eval_seed: int = 12345  # differs from training seeds
+    resume: str | None = None  # a run directory or checkpoint file
+
+    def validate(self) -> TrainConfig:
+        bad = []
+        if self.total_frames < self.algo.frames_per_batch:
+            bad.append(
+                f"total_frames {self.total_frames} < algo.frames_per_batch {self.algo.frames_per_batch}"
+            )
+        if self.algo.frames_per_batch % self.algo.minibatches:
+            bad.append("algo.frames_per_batch must be a multiple of algo.minibatches")
+        if self.logger.name not in LOGGERS:
+            bad.append(f"logger.name {self.logger.name!r} not in {LOGGERS}")
+        if self.checkpoint_every < 1 or self.eval_episodes < 1:
+            bad.append("checkpoint_every and eval_episodes must be >= 1")
+        if bad:
+            raise ValueError("; ".join(bad))
+        self.task.validate()
+        return self
+
+
+def register_schemas() -> None:
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="train_schema", node=TrainConfig)
