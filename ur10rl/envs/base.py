@@ -135,6 +135,12 @@ class ReachEnv(EnvBase):
         self._eval_targets = targets.to(self.target)
         self._eval_next = 0
 
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        checker = getattr(self, "collision_checker", None)
+        if checker is not None:
+            checker.close()
+        super().close(raise_if_closed=raise_if_closed)
+
     def _set_seed(self, seed: int | None) -> None:
         self._rng.manual_seed(int(seed) if seed is not None else torch.seed() % 2**63)
 
