@@ -141,3 +141,12 @@ def test_curriculum_events_are_in_finishing_order():
     c.record(success.transpose(0, 1)[done.transpose(0, 1)])
     assert list(c.window) == [False, True]
     assert TensorDict({}, []).is_empty()
+
+
+def test_training_runs_on_the_pybullet_env(tmp_path):
+    from ur10rl.cli.train import train
+
+    cfg = composed(["env=pybullet", "env.num_workers=2", "env.arms_per_world=2", *TINY[:1],
+                    "algo.frames_per_batch=512", "total_frames=1024", "eval_episodes=8"])  # fmt: skip
+    result = train(cfg, tmp_path)
+    assert (tmp_path / "checkpoint.pt").is_file() and result["episodes"] == 8

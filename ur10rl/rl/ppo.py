@@ -75,6 +75,8 @@ class PPOTrainer:
 
     # --------------------------------------------------------------------------- collection
     def _apply_curriculum(self) -> None:
+        if getattr(self.env, "is_closed", False):  # a ParallelEnv starts its workers lazily
+            self.env.start()
         self.env.set_curriculum_radius(self.curriculum.radius)
 
     def _collector(self) -> Collector:
