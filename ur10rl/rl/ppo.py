@@ -18,6 +18,7 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
+from torchrl.envs.batched_envs import BatchedEnvBase
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
@@ -75,7 +76,7 @@ class PPOTrainer:
 
     # --------------------------------------------------------------------------- collection
     def _apply_curriculum(self) -> None:
-        if getattr(self.env, "is_closed", False):  # a ParallelEnv starts its workers lazily
+        if isinstance(self.env, BatchedEnvBase) and self.env.is_closed:  # workers start lazily
             self.env.start()
         self.env.set_curriculum_radius(self.curriculum.radius)
 
