@@ -29,6 +29,7 @@ from omegaconf import OmegaConf
 
 from ur10rl.paths import conf_dir
 from ur10rl.safety import CLASSES, FuzzySafety, SafetyFilter, load_safety_config
+from ur10rl.safety.reference import skfuzzy_control_system
 
 BATCH = 65536
 
@@ -54,28 +55,11 @@ def inputs(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def skfuzzy_system(spec: dict):
-    """The 45 rules as a scikit-fuzzy ControlSystem; inputs in the rule file's scaled units."""
-    from skfuzzy import control as ctrl
-    from skfuzzy import trimf
+    """The 45 rules as a scikit-fuzzy ControlSystem, and the input variables of the rule file.
 
-    ants = {}
-    for var, v in spec["variables"].items():
-        points = {p for abc in v["terms"].values() for p in abc} | set(np.linspace(*v["range"], 201))
-        ants[var] = ctrl.Antecedent(np.array(sorted(points)), var)
-        for term, abc in v["terms"].items():
-            ants[var][term] = trimf(ants[var].universe, abc)
-    out = ctrl.Consequent(np.linspace(0.0, 1.0, 101), "safety")
-    for name, s in spec["classes"].items():
-        out[name] = trimf(out.universe, [max(s - 0.1, 0.0), s, min(s + 0.1, 1.0)])
-    rules = []
-    for r in spec["rules"]:
-        terms = [ants[var][t] for var, t in r["if"].items()]
-        antecedent = terms[0]
-        for t in terms[1:]:
-            antecedent = antecedent & t
-        rules.append(ctrl.Rule(antecedent, out[r["then"]] % r["weight"]))
-    # default cache: the benchmark feeds fresh inputs to every compute(), so it never answers from it
-    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules)), spec["variables"]
+    Default cache: the benchmark feeds fresh inputs to every compute(), so it never answers from it.
+    """
+    return skfuzzy_control_system(spec)[0], spec["variables"]
 
 
 def scaled(variables: dict, mu, kappa, speed):

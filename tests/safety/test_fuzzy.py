@@ -90,26 +90,9 @@ def test_float32_module_agrees(spec):
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # inside skfuzzy.control
 def test_class_activations_match_scikit_fuzzy_control_system(spec, fuzzy):
     """Rule firing (fmin AND, weight, fmax accumulation) checked against skfuzzy.control itself."""
-    from skfuzzy import control as ctrl
+    from ur10rl.safety.reference import skfuzzy_control_system
 
-    ants = {}
-    for var in VARS:
-        v = spec["variables"][var]
-        pts = sorted({p for abc in v["terms"].values() for p in abc} | set(np.linspace(*v["range"], 401)))
-        ants[var] = ctrl.Antecedent(np.array(pts), var)
-        for term, abc in v["terms"].items():
-            ants[var][term] = trimf(ants[var].universe, abc)
-    out = ctrl.Consequent(np.linspace(0.0, 1.0, 101), "safety")
-    for name, s in spec["classes"].items():
-        out[name] = trimf(out.universe, [max(s - 0.1, 0.0), s, min(s + 0.1, 1.0)])
-    rules = []
-    for r in spec["rules"]:
-        terms = [ants[var][t] for var, t in r["if"].items()]
-        antecedent = terms[0]
-        for t in terms[1:]:
-            antecedent = antecedent & t
-        rules.append(ctrl.Rule(antecedent, out[r["then"]] % r["weight"]))
-    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+    sim, out = skfuzzy_control_system(spec, samples=401)
     mu, kappa, speed = random_inputs(25, seed=3)
     ours = fuzzy(*(torch.from_numpy(x) for x in (mu, kappa, speed))).activations.detach().numpy()
     for i in range(len(mu)):
