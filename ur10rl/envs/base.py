@@ -179,17 +179,18 @@ class ReachEnv(EnvBase):
         fuzzy = self.fuzzy(*state.metrics[:2], self.qd.abs().mean(-1), hard=False)
         zeros = torch.zeros(n, dtype=torch.bool, device=self.device)
         info = self._info(state.metrics, fuzzy, zeros, zeros, zeros, zeros, None)
-        obs = build_observation(
-            self.kin, self.q, self.qd, self.target, tcp, state.metrics, fuzzy.score, self._time_left()
-        )
+        obs = self._observation(self.q, self.qd, tcp, state.metrics, fuzzy.score)
         return TensorDict(
             {"observation": obs, "info": info, "done": zeros[:, None], "terminated": zeros[:, None],
              "truncated": zeros[:, None]},
             batch_size=self.batch_size, device=self.device,
         )  # fmt: skip
 
-    def _time_left(self) -> Tensor:
-        return 1.0 - self.steps.to(self.q.dtype) / self.task.horizon_steps
+    def _observation(self, q: Tensor, qd: Tensor, tcp: Tensor, m: Metrics, score: Tensor) -> Tensor:
+        return build_observation(
+            q, qd, self.target, tcp, m.manipulability, m.condition_number, m.sigma_min, score,
+            self.kin.q_max, self.kin.qd_max,
+        )  # fmt: skip
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").to(self.q.dtype).clamp(-1.0, 1.0)
@@ -230,9 +231,7 @@ class ReachEnv(EnvBase):
         reward = gains - costs
         info = self._info(state.metrics, fuzzy, success, emergency, protective, collision, terms)
         info["response"] = filt["response"].to(torch.long)
-        obs = build_observation(
-            self.kin, q, qd, self.target, tcp, state.metrics, fuzzy.score, self._time_left()
-        )
+        obs = self._observation(q, qd, tcp, state.metrics, fuzzy.score)
         done = terminated | truncated
         return TensorDict(
             {"observation": obs, "info": info, "reward": reward.float()[:, None], "done": done[:, None],

@@ -14,7 +14,10 @@ Layout (float32, ``OBSERVATION_LAYOUT``), Base frame, unitless after scaling:
     log_kappa     (1)  log10(condition number), /3
     sigma_min     (1)  smallest singular value
     fuzzy_score   (1)  soft fuzzy safety score in [0, 1]
-    time_left     (1)  fraction of the horizon left
+
+Everything is a function of (q, qd, target) alone, so a deployed policy builds the same vector from
+the robot's state (``build_observation`` is TorchScript-compatible; the export scripts it). No
+time-left feature: GAE bootstraps truncated episodes, and a robot has no episode clock.
 """
 
 from __future__ import annotations
@@ -22,42 +25,41 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ur10rl.kinematics import Kinematics, Metrics
-
 __all__ = ["OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "build_observation"]
 
 OBSERVATION_LAYOUT = (
     ("q_frac", 6), ("sin_q", 6), ("cos_q", 6), ("qd_frac", 6), ("target", 3), ("tcp", 3),
     ("to_target", 3), ("distance", 1), ("log_mu", 1), ("log_kappa", 1), ("sigma_min", 1),
-    ("fuzzy_score", 1), ("time_left", 1),
+    ("fuzzy_score", 1),
 )  # fmt: skip
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_LAYOUT)
 
 
 def build_observation(
-    kin: Kinematics,
     q: Tensor,
     qd: Tensor,
     target: Tensor,
     tcp: Tensor,
-    metrics: Metrics,
+    manipulability: Tensor,
+    condition_number: Tensor,
+    sigma_min: Tensor,
     fuzzy_score: Tensor,
-    time_left: Tensor,
+    q_max: Tensor,
+    qd_max: Tensor,
 ) -> Tensor:
-    """(N, OBSERVATION_SIZE) float32 from the arm state (rad, rad/s) and the task (m)."""
+    """(N, OBSERVATION_SIZE) float32 from the arm state (rad, rad/s), the task (m) and the limits."""
     to_target = target - tcp
     scalars = torch.stack(
         [
-            torch.log10(metrics.manipulability.clamp_min(1e-6)) / 3.0,
-            torch.log10(metrics.condition_number) / 3.0,
-            metrics.sigma_min,
+            torch.log10(manipulability.clamp_min(1e-6)) / 3.0,
+            torch.log10(condition_number) / 3.0,
+            sigma_min,
             fuzzy_score.to(q.dtype),
-            time_left,
         ],
         -1,
     )
     parts = [
-        q / kin.q_max, torch.sin(q), torch.cos(q), qd / kin.qd_max, target, tcp, to_target,
-        to_target.norm(dim=-1, keepdim=True), scalars,
+        q / q_max, torch.sin(q), torch.cos(q), qd / qd_max, target, tcp, to_target,
+        torch.linalg.vector_norm(to_target, dim=-1, keepdim=True), scalars,
     ]  # fmt: skip
     return torch.cat(parts, -1).float()
