@@ -4,6 +4,7 @@ defaults:
   - robot: ur10
   - env: kinematic
   - task: reach3d
+  - safety: default
   - algo: ppo
   - curriculum: paper
   - logger: csv

@@ -12,3 +12,4 @@ total_frames: 81920
 time_budget_s: 90
 checkpoint_every: 2
 eval_episodes: 64
+export_formats: [pt, pt2]   # ONNX adds ~25 s here; make train writes it

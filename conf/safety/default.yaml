@@ -21,9 +21,13 @@ filter:
   dt: 0.008               # s, control period; UR CB3 RTDE runs at 125 Hz (REFERENCE §4). Envs pass their own.
   barrier:
     # Singularity barrier (ours): remove the part of a command that would make mu fall faster than
-    # d(mu)/dt >= -rate * (mu - mu_warning); motion that raises mu is always allowed.
+    # d(mu)/dt >= -rate * (mu - floor); motion that raises mu is always allowed.
     enabled: true
-    rate: 2.0             # 1/s: the margin above mu_warning may shrink by at most ~86% per second
+    rate: 2.0             # 1/s: the margin above the floor may shrink by at most ~86% per second
+    # The floor: Algorithm 5's mu_critical. The arm may cross WARNING zones (at half speed, as
+    # Algorithm 5 says) but mu never falls into CRITICAL. A floor at mu_warning walls off more
+    # than half of joint space (median mu 0.044, REFERENCE §2): arms stall against it.
+    floor: ${...emergency.mu_critical}
   # Fuzzy class -> velocity scale (ours), applied to the hard label of the predicted state. Off by
   # default: the argmax label of Algorithm 2 jumps between far-apart classes when activations tie
   # (docs/safety.md, "Labels"), so the scale would jump too. To enable, map every class to [0, 1],

@@ -10,10 +10,14 @@ min_target_distance: 0.05 # m, targets at least this far from the start TCP
 min_tcp_height: 0.05      # m, start and target TCP at z >= this
 curriculum_radius: null   # m, targets within this distance of the start TCP; null = whole workspace
 collision_free_samples: true  # no start or target configuration in self-collision (URDF geometry, PyBullet)
+# Termination must never pay: an episode that stops (emergency/protective stop, collision) ends its
+# per-step costs, so the stop penalty exceeds what the costs can add up to (distance + singularity
+# + limit <= ~0.35 per step, discounted by gamma = 0.99: <= ~35 in the limit, ~10 typically).
 weights:
-  distance: 0.5           # R_distance = -w * ||target - tcp|| (per step)
+  distance: 0.1           # R_distance = -w * ||target - tcp|| (per step)
   success: 10.0           # R_success  = w on the step the target is reached
   progress: 10.0          # R_progress = w * (previous distance - distance), potential-based
-  singularity: 0.5        # P_singularity = w * (1 - soft fuzzy safety score)
+  singularity: 0.1        # P_singularity = w * (1 - soft fuzzy safety score)
   velocity: 0.01          # P_velocity = w * mean((qd_cmd / qd_max)^2)
-  stop: 10.0              # penalty on an emergency stop, protective stop or collision (terminal)
+  limit: 0.1              # P_limit = w on a step the filter holds a joint at its limit (ours)
+  stop: 50.0              # penalty on an emergency stop, protective stop or collision (terminal)

@@ -47,3 +47,18 @@ def test_state_round_trip():
 def test_bad_curricula_are_rejected(window, stages, match):
     with pytest.raises(ValueError, match=match):
         Curriculum(CurriculumConfig(window=window, stages=stages))
+
+
+def test_episodes_of_a_stage_s_first_frames_are_not_recorded():
+    # right after a stage starts only the quick successes have finished: they must not advance it
+    c = Curriculum(CurriculumConfig(window=4, stages=[Stage(0.1, 0.5), Stage(0.2, 0.5), Stage(None, 1.0)]), 100)
+    assert not c.record(torch.ones(10, dtype=torch.bool), step=0)
+    assert not c.record(torch.ones(10, dtype=torch.bool), step=99) and c.stage == 0 and not c.window
+    assert c.record(torch.ones(4, dtype=torch.bool), step=100) and c.stage == 1
+    assert not c.record(torch.ones(4, dtype=torch.bool), step=150) and c.stage == 1  # settling again
+    # one batch advances one stage at most: its later episodes began in the stage before
+    fresh = Curriculum(c.cfg, 100)
+    assert fresh.record(torch.ones(12, dtype=torch.bool), step=100) and fresh.stage == 1 and not fresh.window
+    restored = Curriculum(c.cfg, 100)
+    restored.load_state_dict(c.state_dict())
+    assert restored.stage_start == 100 and restored.record(torch.ones(4, dtype=torch.bool), step=200)

@@ -19,8 +19,9 @@ GROUPS = {
     "robot": ["ur10", "ur10e"],
     "env": ["kinematic", "pybullet"],
     "task": ["reach3d", "paper_xz"],
+    "safety": ["default"],
     "curriculum": ["paper", "none"],
-    "logger": ["csv", "wandb"],
+    "logger": ["csv", "tensorboard", "wandb", "mlflow"],
     "experiment": ["smoke"],
 }
 TINY = ["experiment=smoke", "env.num_envs=64", "algo.frames_per_batch=2048", "total_frames=6144",
@@ -45,11 +46,15 @@ def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=300)  # fmt: skip
 
 
-@pytest.mark.parametrize("bad", ["algo.lrr=1e-3", "algo.minibatches=7", "algo.lr=fast"])
-def test_a_bad_override_fails_in_one_line_and_writes_nothing(tmp_path, bad):
+@pytest.mark.parametrize(
+    ("bad", "named"),
+    [("algo.lrr=1e-3", "lrr"), ("algo.minibatches=7", "minibatches"), ("algo.lr=fast", "lr"),
+     ("export_formats=[zip]", "export_formats"), ("safety.emergency.mu_stop=-1", "mu_stop")],
+)  # fmt: skip
+def test_a_bad_override_fails_in_one_line_and_writes_nothing(tmp_path, bad, named):
     out = run_cli([bad, f"hydra.run.dir={tmp_path}/run"], tmp_path)
     assert out.returncode != 0
-    assert ("lrr" in out.stderr) or ("minibatches" in out.stderr) or ("lr" in out.stderr)
+    assert named in out.stderr
     assert not (tmp_path / "run").exists()
 
 
@@ -60,7 +65,7 @@ def test_smoke_run_end_to_end_and_resume(tmp_path):
     run = tmp_path / "run"
     run.mkdir()
     result = train(composed(TINY), run)
-    for name in ("checkpoint.pt", "eval.json", "training.png"):
+    for name in ("checkpoint.pt", "eval.json", "training.png", "policy.pt", "policy.pt2", "policy.json"):
         assert (run / name).is_file(), name
     assert (run / "metrics" / "scalars" / "success_rate.csv").is_file()
     assert 0.0 <= result["success_rate"] <= 1.0 and result["episodes"] == 16
@@ -129,6 +134,27 @@ def test_wandb_offline_writes_its_run_files(tmp_path, monkeypatch):
     tracker.log_scalar("success_rate", 0.5, step=1)
     tracker.experiment.finish()
     assert list(tmp_path.rglob("*.wandb")), list(tmp_path.rglob("*"))
+
+
+@pytest.mark.parametrize(("logger", "pattern"), [("tensorboard", "events.out.tfevents.*"), ("mlflow", "success_rate")])
+def test_tensorboard_and_mlflow_write_into_the_run_directory(tmp_path, monkeypatch, logger, pattern):
+    from ur10rl.cli.train import _logger
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    tracker = _logger(composed([f"logger={logger}"]), tmp_path)
+    tracker.log_scalar("success_rate", 0.5, step=1)
+    tracker.log_scalar("success_rate", 0.75, step=2)
+    if logger == "mlflow":
+        import mlflow
+
+        mlflow.end_run()
+    else:
+        tracker.experiment.flush()
+    files = [p for p in tmp_path.rglob(pattern) if p.is_file()]
+    assert files, sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
+    if logger == "mlflow":  # the metric file holds both values
+        values = [line.split()[1] for line in files[0].read_text().splitlines()]
+        assert values == ["0.5", "0.75"]
 
 
 def test_curriculum_events_are_in_finishing_order():

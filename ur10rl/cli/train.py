@@ -6,14 +6,16 @@
     ur10rl-train -m seed=0,1,2                     # one self-contained directory per run
     ur10rl-train resume=outputs/train/<run>        # continue from its checkpoint
 
-Every run directory holds the resolved config, metrics.csv, checkpoint.pt, training.png and eval.json;
-the last line printed is the held-out success rate.
+Every run directory holds the resolved config, metrics, checkpoint.pt, training.png, eval.json and
+the exported policy (policy.pt, policy.pt2, policy.onnx, policy.json); the last line printed is the
+held-out success rate.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
 import signal
 import sys
@@ -33,16 +35,32 @@ register_schemas()
 
 
 def _config(cfg: DictConfig) -> TrainConfig:
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)).validate()
+    from ur10rl.export import FORMATS
+
+    out = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)).validate()
+    unknown = sorted(set(out.export_formats) - set(FORMATS))
+    if unknown:
+        raise ValueError(f"export_formats: unknown {unknown}; choose from {list(FORMATS)}")
+    return out
 
 
 def _logger(cfg: TrainConfig, out: Path):
-    from torchrl.record.loggers import CSVLogger, WandbLogger
+    """TorchRL's logger for ``cfg.logger``; every one writes into the run directory by default."""
+    from torchrl.record import loggers
 
-    if cfg.logger.name == "wandb":
-        return WandbLogger(exp_name=out.name, offline=not cfg.logger.online, save_dir=str(out),
-                           project=cfg.logger.project)  # fmt: skip
-    return CSVLogger(exp_name="metrics", log_dir=str(out))
+    name = cfg.logger.name
+    if name == "wandb":
+        return loggers.WandbLogger(exp_name=out.name, offline=not cfg.logger.online, save_dir=str(out),
+                                   project=cfg.logger.project)  # fmt: skip
+    if name == "tensorboard":
+        return loggers.TensorboardLogger(exp_name="tensorboard", log_dir=str(out))
+    if name == "mlflow":
+        uri = cfg.logger.tracking_uri
+        if uri is None:  # MLflow keeps its local file store only on request
+            os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+            uri = (out / "mlruns").resolve().as_uri()
+        return loggers.MLFlowLogger(exp_name=cfg.logger.project, tracking_uri=uri)
+    return loggers.CSVLogger(exp_name="metrics", log_dir=str(out))
 
 
 def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
@@ -57,8 +75,9 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
 
     torch.manual_seed(cfg.seed)
     robot = str(cfg.robot.get("name", "ur10"))
-    env = make_env_from_config(cfg.env, cfg.task, robot)
-    trainer = PPOTrainer(env, cfg.algo, Curriculum(cfg.curriculum), device=cfg.env.device)
+    env = make_env_from_config(cfg.env, cfg.task, robot, cfg.safety)
+    settle = cfg.task.horizon_steps * env.batch_size.numel()  # one horizon of every env (curriculum.py)
+    trainer = PPOTrainer(env, cfg.algo, Curriculum(cfg.curriculum, settle), device=cfg.env.device)
     rows: list[dict[str, float]] = []
     if cfg.resume is not None:
         state = load_checkpoint(cfg.resume)
@@ -116,6 +135,12 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
     (out / "eval.json").write_text(
         json.dumps({"held_out": held_out, "curriculum": trainer.curriculum.events}, indent=2)
     )
+    if cfg.export_formats:  # every run directory holds a deployable policy
+        from ur10rl.export import export_run, onnx_available
+
+        formats = tuple(f for f in cfg.export_formats if f != "onnx" or onnx_available())
+        paths = export_run(ckpt, out, formats=formats)
+        log.info("exported %s", ", ".join(str(p.name) for p in paths.values()))
     return held_out
 
 
@@ -127,7 +152,7 @@ def _held_out(cfg: TrainConfig, robot: str, actor) -> dict[str, float]:
     from ur10rl.rl.report import evaluate_policy
 
     env_cfg = replace(cfg.env, name="kinematic", num_envs=cfg.eval_episodes, seed=cfg.eval_seed)
-    env = make_env_from_config(env_cfg, replace(cfg.task, curriculum_radius=None), robot)
+    env = make_env_from_config(env_cfg, replace(cfg.task, curriculum_radius=None), robot, cfg.safety)
     try:
         return evaluate_policy(env, actor)
     finally:

@@ -46,7 +46,7 @@ def _normal_at_rest(thresholds) -> Callable[[Metrics], Tensor]:
 INFO_KEYS = (
     "distance", "manipulability", "condition_number", "sigma_min", "fuzzy_score", "fuzzy_class",
     "response", "success", "emergency_stop", "protective_stop", "collision",
-    "r_distance", "r_success", "r_progress", "p_singularity", "p_velocity", "p_stop",
+    *rewards.REWARD_TERMS, "episode_return",
 )  # fmt: skip
 
 
@@ -82,6 +82,7 @@ class ReachEnv(EnvBase):
             self.collision_checker,
         )
         self.curriculum_radius = task.curriculum_radius
+        self.filter_actions = True  # set_safety_filter(False): commands pass unfiltered (evaluation)
         self._eval_starts: Tensor | None = None
         self._eval_targets: Tensor | None = None
         self._eval_next = 0
@@ -91,6 +92,7 @@ class ReachEnv(EnvBase):
         self.target = torch.zeros(n, 3, dtype=kin.dtype, device=self.device)
         self.distance = torch.zeros(n, dtype=kin.dtype, device=self.device)
         self.steps = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.episode_return = torch.zeros(n, dtype=torch.float32, device=self.device)
         self._make_specs(n, dtype)
         self._rng = torch.Generator(device=self.device)
         self.set_seed(seed)
@@ -121,6 +123,12 @@ class ReachEnv(EnvBase):
         if radius is not None and radius <= self.task.min_target_distance:
             raise ValueError(f"curriculum radius {radius} m must exceed {self.task.min_target_distance} m")
         self.curriculum_radius = radius
+
+    def set_safety_filter(self, enabled: bool) -> None:
+        """Filter every command (default) or pass it through unchanged: for evaluations that filter
+        commands themselves or measure a policy without the safety layer. Unfiltered, the filter still
+        reports Algorithm 5's ``response`` in ``info`` but never stops (or latches) an arm."""
+        self.filter_actions = bool(enabled)
 
     def set_evaluation_set(self, starts: Tensor | None, targets: Tensor | None) -> None:
         """Evaluation mode: resets take starts (M, 6) rad and targets (M, 3) m in order, cycling."""
@@ -172,6 +180,7 @@ class ReachEnv(EnvBase):
             self._sim_reset(idx, q)
             self.q[idx], self.qd[idx], self.target[idx] = q, 0.0, target
             self.steps[idx] = 0
+            self.episode_return[idx] = 0.0
             self.safety_filter.reset(mask)
         state = self.kin.evaluate(self.q)
         tcp = state.pose[..., :3, 3]
@@ -195,7 +204,11 @@ class ReachEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").to(self.q.dtype).clamp(-1.0, 1.0)
         qd_cmd = action * self.kin.qd_max
-        qd_safe, filt = self.safety_filter(self.q, qd_cmd)
+        if self.filter_actions:
+            qd_safe, filt = self.safety_filter(self.q, qd_cmd)
+        else:
+            _, filt = self.safety_filter(self.q, qd_cmd, torch.zeros_like(self.steps, dtype=torch.bool))
+            qd_safe, filt["emergency_stop"] = qd_cmd, torch.zeros_like(filt["emergency_stop"])
         q, qd, collision = self._sim_step(qd_safe)
         self.q, self.qd = q, qd
         self.steps = self.steps + 1
@@ -216,6 +229,7 @@ class ReachEnv(EnvBase):
             "r_progress": rewards.tcp_progress_delta(previous, self.distance),
             "p_singularity": shaping.singularity_fuzzy_penalty(fuzzy.score),
             "p_velocity": shaping.joint_vel_l2(qd_cmd, self.kin.qd_max),
+            "p_limit": rewards.joint_limit_push(filt["position_limited"].to(torch.bool)),
             "p_stop": rewards.stop_indicator(emergency, protective, collision),
         }
         gains = (
@@ -226,9 +240,11 @@ class ReachEnv(EnvBase):
         costs = (
             w.singularity * terms["p_singularity"]
             + w.velocity * terms["p_velocity"]
+            + w.limit * terms["p_limit"]
             + w.stop * terms["p_stop"]
         )
         reward = gains - costs
+        self.episode_return = self.episode_return + reward.float()
         info = self._info(state.metrics, fuzzy, success, emergency, protective, collision, terms)
         info["response"] = filt["response"].to(torch.long)
         obs = self._observation(q, qd, tcp, state.metrics, fuzzy.score)
@@ -255,6 +271,7 @@ class ReachEnv(EnvBase):
             "protective_stop": protective,
             "collision": collision,
         }
-        for k in ("r_distance", "r_success", "r_progress", "p_singularity", "p_velocity", "p_stop"):
+        for k in rewards.REWARD_TERMS:
             out[k] = terms[k].float() if terms is not None else zero
+        out["episode_return"] = self.episode_return.clone()
         return TensorDict(out, batch_size=[n], device=self.device)

@@ -22,12 +22,13 @@ class Plane(StrEnum):
 class RewardWeights:
     """Weights of the reward terms of eq. (4) (see ``ur10rl/envs/rewards.py``)."""
 
-    distance: float = 0.5
+    distance: float = 0.1
     success: float = 10.0
     progress: float = 10.0
-    singularity: float = 0.5
+    singularity: float = 0.1
     velocity: float = 0.01
-    stop: float = 10.0
+    limit: float = 0.1
+    stop: float = 50.0
 
 
 @dataclass

@@ -53,13 +53,24 @@ def compose_env_config(
     return env_cfg, task_cfg.validate(), str(cfg.robot.name)
 
 
-def _build(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str, num_envs: int, seed: int, **sim: Any):
-    from ur10rl.kinematics import load_kinematics
+def _safety(safety: Any, robot: str, dt: float):
+    """(SafetyFilter, FuzzySafety) of a safety config (``conf/safety/default.yaml`` when None)."""
     from ur10rl.safety import FuzzySafety, SafetyFilter
+    from ur10rl.safety.config import load_safety_config
+
+    cfg = load_safety_config() if safety is None else safety
+    return SafetyFilter.from_config(cfg, robot=robot, dt=dt), FuzzySafety.from_config(cfg.fuzzy)
+
+
+def _build(
+    env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str, num_envs: int, seed: int, safety: Any = None,
+    **sim: Any,
+):  # fmt: skip
+    from ur10rl.kinematics import load_kinematics
 
     device = torch.device(env_cfg.device)
     kin = load_kinematics(robot, dtype=torch.float32, device=device)
-    args = (kin, task_cfg, SafetyFilter.default(robot, dt=task_cfg.dt), FuzzySafety.default())
+    args = (kin, task_cfg, *_safety(safety, robot, task_cfg.dt))
     if env_cfg.name == "kinematic":
         from ur10rl.envs.kinematic import KinematicReachEnv
 
@@ -72,19 +83,20 @@ def _build(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str, num_envs: int, 
     )  # fmt: skip
 
 
-def _pybullet_worker(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str, seed: int):
+def _pybullet_worker(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str, seed: int, safety: Any = None):
     torch.set_num_threads(1)
-    return _build(env_cfg, task_cfg, robot, env_cfg.arms_per_world, seed)
+    return _build(env_cfg, task_cfg, robot, env_cfg.arms_per_world, seed, safety)
 
 
-def make_env_from_config(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str = "ur10"):
-    """Build the env a composed config describes."""
+def make_env_from_config(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str = "ur10", safety: Any = None):
+    """Build the env a composed config describes; ``safety``: a ``SafetyConfig`` (None: the default)."""
     if env_cfg.name == "kinematic":
-        return _build(env_cfg, task_cfg, robot, env_cfg.num_envs, env_cfg.seed)
+        return _build(env_cfg, task_cfg, robot, env_cfg.num_envs, env_cfg.seed, safety)
     from torchrl.envs import ParallelEnv
 
     kwargs = [
-        {"env_cfg": env_cfg, "task_cfg": task_cfg, "robot": robot, "seed": env_cfg.seed + 1000 * w}
+        {"env_cfg": env_cfg, "task_cfg": task_cfg, "robot": robot, "seed": env_cfg.seed + 1000 * w,
+         "safety": safety}
         for w in range(env_cfg.num_workers)
     ]
     return ParallelEnv(

@@ -10,6 +10,12 @@ Layout (float32, ``OBSERVATION_LAYOUT``), Base frame, unitless after scaling:
     tcp           (3)  m
     to_target     (3)  target - tcp, m
     distance      (1)  m
+    direction     (3)  to_target / (distance + 1 mm): full-size even in the last centimetres, where
+                       to_target itself is a tiny input and the mean action stalls a few cm short
+    log_distance  (1)  log10(distance + 1 mm), /3
+    bearing       (2)  sin, cos of the target's azimuth minus the TCP's about the Base z axis: how far
+                       and which way the base joint must turn, which together with q_frac tells the
+                       policy when to go the long way round instead of into the base's limit
     log_mu        (1)  log10(manipulability), /3 (spans decades)
     log_kappa     (1)  log10(condition number), /3
     sigma_min     (1)  smallest singular value
@@ -29,8 +35,8 @@ __all__ = ["OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "build_observation"]
 
 OBSERVATION_LAYOUT = (
     ("q_frac", 6), ("sin_q", 6), ("cos_q", 6), ("qd_frac", 6), ("target", 3), ("tcp", 3),
-    ("to_target", 3), ("distance", 1), ("log_mu", 1), ("log_kappa", 1), ("sigma_min", 1),
-    ("fuzzy_score", 1),
+    ("to_target", 3), ("distance", 1), ("direction", 3), ("bearing", 2), ("log_distance", 1),
+    ("log_mu", 1), ("log_kappa", 1), ("sigma_min", 1), ("fuzzy_score", 1),
 )  # fmt: skip
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_LAYOUT)
 
@@ -49,8 +55,11 @@ def build_observation(
 ) -> Tensor:
     """(N, OBSERVATION_SIZE) float32 from the arm state (rad, rad/s), the task (m) and the limits."""
     to_target = target - tcp
+    distance = torch.linalg.vector_norm(to_target, dim=-1, keepdim=True)
+    turn = torch.atan2(target[..., 1], target[..., 0]) - torch.atan2(tcp[..., 1], tcp[..., 0])
     scalars = torch.stack(
         [
+            torch.log10(distance.squeeze(-1) + 1e-3) / 3.0,
             torch.log10(manipulability.clamp_min(1e-6)) / 3.0,
             torch.log10(condition_number) / 3.0,
             sigma_min,
@@ -60,6 +69,6 @@ def build_observation(
     )
     parts = [
         q / q_max, torch.sin(q), torch.cos(q), qd / qd_max, target, tcp, to_target,
-        torch.linalg.vector_norm(to_target, dim=-1, keepdim=True), scalars,
+        distance, to_target / (distance + 1e-3), torch.stack([torch.sin(turn), torch.cos(turn)], -1), scalars,
     ]  # fmt: skip
     return torch.cat(parts, -1).float()

@@ -1,6 +1,7 @@
 """Reward terms of the reach task, eq. (4).
 
-R = R_distance + R_success + R_progress - P_singularity - P_velocity (minus a terminal stop penalty).
+R = R_distance + R_success + R_progress - P_singularity - P_velocity (minus a terminal stop penalty
+and, ours, P_limit for pushing a joint against its position limit).
 
 Each term is a pure function of the step's quantities returning an unweighted (B,) tensor, named
 ``<quantity>_<kernel>``; weights live in ``conf/task/*.yaml`` and every term is logged on its own.
@@ -12,7 +13,13 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["reach_success_bonus", "stop_indicator", "tcp_distance_l2", "tcp_progress_delta"]
+__all__ = [
+    "REWARD_TERMS", "joint_limit_push", "reach_success_bonus", "stop_indicator", "tcp_distance_l2",
+    "tcp_progress_delta",
+]  # fmt: skip
+
+# Every term the env computes and logs, in ``info``: gains r_*, costs p_*.
+REWARD_TERMS = ("r_distance", "r_success", "r_progress", "p_singularity", "p_velocity", "p_limit", "p_stop")
 
 
 def tcp_distance_l2(distance: Tensor) -> Tensor:
@@ -28,6 +35,13 @@ def reach_success_bonus(success: Tensor) -> Tensor:
 def tcp_progress_delta(previous_distance: Tensor, distance: Tensor) -> Tensor:
     """R_progress: how much closer the TCP came this step (m), a potential-based shaping term, (B,)."""
     return previous_distance - distance
+
+
+def joint_limit_push(position_limited: Tensor) -> Tensor:
+    """P_limit (ours): 1 on a step where the safety filter held a joint at its position limit against
+    the command, (B,). The filter makes the limit impossible to pass, so an arm pinned there would
+    otherwise pay nothing but lost time (REFERENCE §5: the prototype's dominant failure)."""
+    return position_limited.to(torch.get_default_dtype())
 
 
 def stop_indicator(emergency: Tensor, protective: Tensor, collision: Tensor) -> Tensor:

@@ -9,22 +9,28 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from omegaconf import MISSING
+
 from ur10rl.envs.config import EnvConfig, TaskConfig
 from ur10rl.rl.curriculum import CurriculumConfig
 from ur10rl.rl.ppo import PPOConfig
+from ur10rl.safety.config import SafetyConfig
 
 __all__ = ["LoggerConfig", "TrainConfig", "register_schemas"]
 
-LOGGERS = ("csv", "wandb")
+LOGGERS = ("csv", "tensorboard", "wandb", "mlflow")
 
 
 @dataclass
 class LoggerConfig:
-    """Experiment tracking: ``csv`` (no account, no network) or ``wandb`` (offline without an API key)."""
+    """Experiment tracking (``conf/logger/*.yaml``): ``csv`` (no account, no network), ``tensorboard``,
+    ``wandb`` (offline unless ``online``) or ``mlflow`` (a file store in the run directory unless
+    ``tracking_uri`` is set)."""
 
     name: str = "csv"
     project: str = "ur10rl"
     online: bool = False
+    tracking_uri: str | None = None
 
 
 @dataclass
@@ -32,6 +38,7 @@ class TrainConfig:
     robot: dict[str, Any] = field(default_factory=dict)
     env: EnvConfig = field(default_factory=EnvConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    safety: SafetyConfig = MISSING  # conf/safety/default.yaml: Algorithm 5, the filter, the fuzzy layer
     algo: PPOConfig = field(default_factory=PPOConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -42,6 +49,7 @@ class TrainConfig:
     eval_episodes: int = 500  # held-out episodes at the end, whole workspace
     eval_seed: int = 12345  # differs from training seeds
     resume: str | None = None  # a run directory or checkpoint file
+    export_formats: list[str] = field(default_factory=lambda: ["pt", "pt2", "onnx"])  # ur10rl-export
 
     def validate(self) -> TrainConfig:
         bad = []
@@ -58,6 +66,7 @@ class TrainConfig:
         if bad:
             raise ValueError("; ".join(bad))
         self.task.validate()
+        self.safety.validate()
         return self
 
 

@@ -16,6 +16,8 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
 __all__ = ["RunningNorm", "StateIndependentScale", "make_actor_critic"]
 
+ACTOR_OUT_GAIN = 0.01  # scale of the actor's last layer at initialization
+
 
 class RunningNorm(nn.Module):
     """Observation normalization (x - mean) / std with running statistics, clipped to +-``clip``.
@@ -62,11 +64,16 @@ class StateIndependentScale(nn.Module):
         return loc, self.log_scale.clamp(-5.0, 2.0).exp().expand_as(loc)
 
 
-def _mlp(in_size: int, out_size: int, hidden: list[int]) -> MLP:
-    return MLP(
+def _mlp(in_size: int, out_size: int, hidden: list[int], out_gain: float = 1.0) -> MLP:
+    mlp = MLP(
         in_features=in_size, out_features=out_size, num_cells=hidden, activation_class=nn.Tanh,
         norm_class=nn.LayerNorm, norm_kwargs=[{"normalized_shape": h} for h in hidden],
     )  # fmt: skip
+    last = mlp[-1]
+    with torch.no_grad():  # a small output layer: the untrained actor holds still instead of drifting
+        last.weight.mul_(out_gain)
+        last.bias.zero_()
+    return mlp
 
 
 def make_actor_critic(
@@ -75,7 +82,7 @@ def make_actor_critic(
     """Actor (``observation`` -> ``action``, log-prob kept) and critic (-> ``state_value``)."""
     norm = RunningNorm(obs_size)
     actor_net = nn.Sequential(
-        norm, _mlp(obs_size, action_size, hidden), StateIndependentScale(action_size, init_std)
+        norm, _mlp(obs_size, action_size, hidden, ACTOR_OUT_GAIN), StateIndependentScale(action_size, init_std)
     )
     actor = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=["observation"], out_keys=["loc", "scale"]),

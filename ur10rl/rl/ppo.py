@@ -23,6 +23,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from ur10rl.envs.observations import OBSERVATION_SIZE
+from ur10rl.envs.rewards import REWARD_TERMS
 from ur10rl.rl.curriculum import Curriculum
 from ur10rl.rl.models import make_actor_critic
 
@@ -120,13 +121,18 @@ class PPOTrainer:
                     return self._diverged(good, "loss")
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
+                # actor and critic clipped apart: the critic's larger gradient must not shrink the actor's
+                actor_norm = torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm)
+                critic_norm = torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm)
+                grad_norm = torch.hypot(actor_norm, critic_norm)
                 if not torch.isfinite(grad_norm):
                     return self._diverged(good, "gradient")
                 self.optim.step()
                 for key in ("loss_objective", "loss_critic", "entropy", "kl_approx", "clip_fraction"):
                     sums[key] = sums.get(key, 0.0) + float(out[key].detach())
                 sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
+                sums["grad_norm_actor"] = sums.get("grad_norm_actor", 0.0) + float(actor_norm)
+                sums["grad_norm_critic"] = sums.get("grad_norm_critic", 0.0) + float(critic_norm)
                 steps += 1
         stats = {k: v / steps for k, v in sums.items()}
         self._adapt_lr(stats["kl_approx"])
@@ -169,7 +175,7 @@ class PPOTrainer:
         done = batch["next", "done"].squeeze(-1)
         success = batch["next", "info", "success"]
         order = done.transpose(0, -1)
-        advanced = self.curriculum.record(success.transpose(0, -1)[order], step=self.frames)
+        advanced = self.curriculum.record(success.transpose(0, -1)[order], step=self.frames - batch.numel())
         if advanced:
             self._apply_curriculum()
         self.iteration += 1
@@ -222,8 +228,9 @@ def episode_stats(batch: TensorDictBase) -> dict[str, float]:
         "mu_mean": float(info["manipulability"].mean()),
         "kappa_max": float(info["condition_number"].max()),
         "distance_final": float(info["distance"][done].mean()) if done.any() else math.nan,
+        "episode_return": float(info["episode_return"][done].mean()) if done.any() else math.nan,
     }
-    for key in ("r_distance", "r_success", "r_progress", "p_singularity", "p_velocity", "p_stop"):
+    for key in REWARD_TERMS:
         out[f"reward_terms/{key}"] = float(info[key].mean())
     classes = info["fuzzy_class"].reshape(-1)
     hist = torch.bincount(classes.clamp_min(0), minlength=6).float() / max(classes.numel(), 1)

@@ -70,10 +70,11 @@ class EmergencyConfig:
 
 @dataclass
 class BarrierConfig:
-    """The singularity barrier: keep d(mu)/dt >= -rate * (mu - mu_warning) while mu > mu_warning."""
+    """The singularity barrier: keep d(mu)/dt >= -rate * (mu - floor) while mu > floor."""
 
     enabled: bool
     rate: float
+    floor: float
 
 
 @dataclass

@@ -10,7 +10,8 @@ joint velocity (*B, 6) (rad/s) to the velocity the robot may execute, in this or
 3. Algorithm 5 on the predicted next configuration q + qd dt: its scale (1, 0.5, 0.1) or a stop;
    an emergency stop latches until ``reset``.
 4. Singularity barrier (optional): with g = d mu / dq (closed form), enforce
-   g . qd >= -rate * max(mu - mu_warning, 0) by removing the smallest part of qd along g. Motion
+   g . qd >= -rate * max(mu - floor, 0) by removing the smallest part of qd along g (floor:
+   ``barrier_floor``, Algorithm 5's mu_critical by default in ``conf/safety/default.yaml``). Motion
    that raises mu always passes, so an arm that starts near a singularity can leave it.
 5. The fuzzy class of the predicted state (hard mode) scales the command (``class_scale``; the
    fuzzy layer is evaluated only when a class scale is configured).
@@ -47,6 +48,7 @@ class SafetyFilter(nn.Module):
         dt: control period in s (how far ahead position limits and Algorithm 5 look).
         barrier: enable step 4.
         barrier_rate: the barrier's rate in 1/s.
+        barrier_floor: the manipulability the barrier keeps the arm above; None: ``mu_warning``.
         class_scale: velocity scale per fuzzy class (``CLASSES`` order), or None to skip step 5.
     """
 
@@ -54,6 +56,7 @@ class SafetyFilter(nn.Module):
     dt: float
     barrier: bool
     barrier_rate: float
+    barrier_floor: float
     use_class_scale: bool
 
     def __init__(
@@ -65,6 +68,7 @@ class SafetyFilter(nn.Module):
         barrier: bool,
         barrier_rate: float,
         class_scale: list[float] | None = None,
+        barrier_floor: float | None = None,
     ) -> None:
         super().__init__()
         if not dt > 0.0 or not barrier_rate > 0.0:
@@ -75,6 +79,9 @@ class SafetyFilter(nn.Module):
         self.dt = float(dt)
         self.barrier = bool(barrier)
         self.barrier_rate = float(barrier_rate)
+        self.barrier_floor = float(thresholds.mu_warning if barrier_floor is None else barrier_floor)
+        if not 0.0 <= self.barrier_floor <= thresholds.mu_warning:
+            raise ValueError(f"barrier_floor must be in [0, mu_warning], got {self.barrier_floor}")
         self.use_class_scale = class_scale is not None
         scales = class_scale if class_scale is not None else [1.0] * len(CLASSES)
         if len(scales) != len(CLASSES) or any(not 0.0 <= s <= 1.0 for s in scales):
@@ -105,6 +112,7 @@ class SafetyFilter(nn.Module):
             barrier=c.filter.barrier.enabled,
             barrier_rate=c.filter.barrier.rate,
             class_scale=scale,
+            barrier_floor=c.filter.barrier.floor,
         )
 
     @classmethod
@@ -189,21 +197,27 @@ class SafetyFilter(nn.Module):
         now_latched = was_latched | stop
         qd = qd * alg5.scale.to(dtype).unsqueeze(-1)
 
-        # 4. singularity barrier: g . qd >= b with b = -rate * max(mu - mu_warning, 0) <= 0
+        # 4. singularity barrier: g . qd >= b with b = -rate * max(mu - floor, 0) <= 0
         barrier_active = torch.zeros_like(finite)
         if self.barrier:
             mu, grad = self.kinematics.manipulability_and_grad(q)
-            bound = -self.barrier_rate * torch.clamp(mu - self.thresholds.mu_warning, min=0.0)
+            bound = -self.barrier_rate * torch.clamp(mu - self.barrier_floor, min=0.0)
             rate = (grad * qd).sum(-1)
             barrier_active = rate < bound
             step = torch.where(
                 barrier_active, (bound - rate) / ((grad * grad).sum(-1) + 1e-30), torch.zeros_like(rate)
             )
             qd = torch.minimum(torch.maximum(qd + step.unsqueeze(-1) * grad, lo), hi)
-            # the box may have undone part of the correction: shrink toward 0 (inside both sets)
+            # the box may have undone part of the correction: shrink toward 0 (inside both sets).
+            # Only for a real violation: after an exact projection the rate equals the bound up to
+            # rounding, and with a bound of 0 (mu at the floor) a rounding-size negative rate would
+            # give shrink = 0 and stop the whole command, motion along the level set included.
             rate = (grad * qd).sum(-1)
+            eps = 2.220446049250313e-16 if dtype == torch.float64 else 1.1920928955078125e-07  # no finfo in TS
+            tol = 64.0 * eps * torch.sqrt((grad * grad).sum(-1) * (qd * qd).sum(-1))
+            violated = rate < bound - tol
             shrink = torch.where(
-                rate < bound, bound / torch.where(rate < bound, rate, -torch.ones_like(rate)), 1.0
+                violated, bound / torch.where(violated, rate, -torch.ones_like(rate)), torch.ones_like(rate)
             )
             qd = qd * torch.clamp(shrink, 0.0, 1.0).unsqueeze(-1)
 

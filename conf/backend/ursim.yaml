@@ -1,0 +1,16 @@
+# The ur_rtde backend (ur10rl.robot.RTDERobot): URSim in Docker, a real UR, or ur10rl-ursim.
+# Schema: ur10rl/robot/config.py (BackendConfig). What the stand-in checks: docs/ursim.md.
+name: ursim
+host: 127.0.0.1          # the controller; ur_rtde's ports are fixed (RTDE 30004, dashboard 29999, script 30003)
+model: null              # ur10 | ur10e; null: the robot config's name. Checked against the controller.
+control_hz: null         # null: the controller's rate (125 Hz CB3, 500 Hz e-Series, REFERENCE §4)
+mode: speed              # speed: speedJ of the held policy velocity each cycle; servo: servoJ to its integral
+acceleration: 4.0        # rad/s^2 for speedJ (ours: a 0.4 rad/s change in 0.1 s; 1/10 of qdd_max)
+deceleration: 4.0        # rad/s^2 for speedStop / stopJ
+servo_lookahead: 0.1     # s, servoJ (typical 0.03-0.2, REFERENCE §4)
+servo_gain: 300.0        # servoJ proportional gain (typical 100-2000)
+# Watchdog: the link is stale when the controller timestamp has not advanced for this long. 0.08 s is
+# 10 CB3 cycles; with the 125 Hz check a dead stream is noticed within 0.1 s (issue 8, §5).
+stale_timeout_s: 0.08
+power_on: true           # power on and release the brakes over the dashboard when the arm is not running
+stop_script_on_close: true

@@ -1,0 +1,119 @@
+"""B = 1 inference latency of the exported policy against the eager pipeline measured in the same run.
+
+  baseline: the eager ``DeployedPolicy`` (kinematics, fuzzy score, observation, actor, action scaling,
+            safety filter as plain PyTorch modules: what ``ur10rl-eval`` runs for a checkpoint)
+  policy.pt:   TorchScript (``torch.jit.load``), with the filter and without it
+  policy.pt2:  torch.export (``torch.export.load(...).module()``)
+  policy.onnx: onnxruntime, CPU (when the onnx extra is installed)
+
+Each is one call ``qd_cmd = policy(q, qd, target)`` at B = 1; prints the median and 99th percentile of
+the per-call time and the ratio of the baseline's median to it. A 500 Hz loop has 2 ms per step.
+
+The policy is an untrained actor with the network sizes of ``conf/algo/ppo.yaml`` (weights do not change
+the cost), or the one in ``--checkpoint``.
+
+Usage: python scripts/bench_export.py [--threads 1] [--budget 1.0] [--checkpoint outputs/train/<run>]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import torch
+from benchmachine import machine
+
+
+def timed(fn, budget_s: float, min_reps: int = 50) -> list[float]:
+    """Per-call seconds of repeated calls after warm-up, within about ``budget_s``."""
+    for _ in range(10):
+        fn()
+    t0 = time.perf_counter()
+    fn()
+    once = max(time.perf_counter() - t0, 1e-7)
+    samples = []
+    for _ in range(max(min_reps, min(20000, int(budget_s / once)))):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return samples
+
+
+def untrained_run(folder: Path) -> Path:
+    """A checkpoint in the trainer's layout with the default config and untrained weights."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from ur10rl.envs.observations import OBSERVATION_SIZE
+    from ur10rl.paths import conf_dir
+    from ur10rl.rl.checkpoint import save_checkpoint
+    from ur10rl.rl.config import TrainConfig, register_schemas
+    from ur10rl.rl.models import make_actor_critic
+
+    register_schemas()
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig), compose("train")))
+    actor, critic, _ = make_actor_critic(OBSERVATION_SIZE, 6, list(cfg.algo.hidden), cfg.algo.init_std)
+    state = {
+        "trainer": {"actor": actor.state_dict(), "critic": critic.state_dict(), "frames": 0, "iteration": 0},
+        "config": OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True),
+    }
+    save_checkpoint(folder / "checkpoint.pt", state)
+    return folder
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1: fair on a shared machine)")
+    parser.add_argument("--budget", type=float, default=1.0, help="seconds of timing per variant")
+    parser.add_argument(
+        "--checkpoint", default=None, help="a checkpoint or run directory (default: untrained)"
+    )
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    warnings.filterwarnings("ignore")
+    print(f"# {machine()}")
+
+    from ur10rl.export import export_run, load_trained_policy, onnx_available
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        source = args.checkpoint or untrained_run(folder)
+        trained = load_trained_policy(source)
+        print(
+            f"# policy: hidden {trained.config['algo']['hidden']}, robot {trained.robot}, dt {trained.dt} s"
+        )
+        paths = export_run(source, folder / "with_filter")
+        bare = export_run(source, folder / "bare", with_filter=False, formats=("pt",))
+        q = torch.tensor([[0.3, -1.2, 1.4, -1.8, -1.4, 0.2]])
+        qd, target = torch.full((1, 6), 0.05), torch.tensor([[0.6, 0.2, 0.4]])
+        variants = {"eager pipeline (baseline)": trained.deployed(True)}
+        variants["policy.pt (TorchScript)"] = torch.jit.load(str(paths["pt"]))
+        variants["policy.pt, no filter"] = torch.jit.load(str(bare["pt"]))
+        variants["policy.pt2 (torch.export)"] = torch.export.load(str(paths["pt2"])).module()
+        calls = {name: (lambda m=m: m(q, qd, target)) for name, m in variants.items()}
+        if onnx_available() and "onnx" in paths:
+            import onnxruntime as ort
+
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = args.threads
+            session = ort.InferenceSession(str(paths["onnx"]), opts, providers=["CPUExecutionProvider"])
+            feed = {"q": q.numpy(), "qd": qd.numpy(), "target": target.numpy()}
+            calls["policy.onnx (onnxruntime)"] = lambda: session.run(None, feed)
+        print(f"{'B = 1':<30}{'median':>10}{'p99':>10}{'vs baseline':>13}")
+        base = None
+        with torch.no_grad():
+            for name, fn in calls.items():
+                samples = sorted(timed(fn, args.budget))
+                med, p99 = statistics.median(samples), samples[int(0.99 * (len(samples) - 1))]
+                base = med if base is None else base
+                print(f"{name:<30}{med * 1e3:>8.3f}ms{p99 * 1e3:>8.3f}ms{base / med:>12.2f}x")
+    print("a 500 Hz control loop has 2 ms per step; a 125 Hz one (CB3) 8 ms")
+
+
+if __name__ == "__main__":
+    main()

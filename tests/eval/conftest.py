@@ -1,0 +1,26 @@
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "export"))  # tiny_run
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Small batches run faster on one thread, and the machine is shared."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="session")
+def short_run(tmp_path_factory) -> Path:
+    """A tiny run whose episodes last 1 s (20 steps): evaluation tests stay quick."""
+    from tiny_run import make_tiny_run
+
+    return make_tiny_run(tmp_path_factory.mktemp("eval") / "run", overrides=("task.horizon_s=1.0",))

@@ -1,0 +1,33 @@
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))  # tiny_run, shared with tests/eval
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Small batches run faster on one thread, and the machine is shared."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory) -> Path:
+    from tiny_run import make_tiny_run
+
+    return make_tiny_run(tmp_path_factory.mktemp("export") / "run")
+
+
+@pytest.fixture(scope="session")
+def exported(tiny_run) -> dict[str, Path]:
+    """policy.pt, policy.pt2 and policy.json of the tiny run (ONNX has its own, slower fixture)."""
+    from ur10rl.export import export_run
+
+    return export_run(tiny_run, formats=("pt", "pt2"))

@@ -1,0 +1,252 @@
+"""ur10rl.export: files and metadata, parity with the env and the eager actor, plain-torch loading, ONNX."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict.nn import InteractionType, set_interaction_type
+
+from ur10rl.envs.observations import OBSERVATION_LAYOUT, OBSERVATION_SIZE
+
+TOL = 1e-5
+READY = [0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0]
+
+
+def env_of(trained, n: int, seed: int):
+    from ur10rl.envs import make_env_from_config
+    from ur10rl.envs.config import EnvConfig
+
+    cfg = EnvConfig(name="kinematic", num_envs=n, seed=seed)
+    return make_env_from_config(
+        cfg, trained.task_config(curriculum_radius=None), trained.robot, trained.safety
+    )
+
+
+def test_export_writes_the_files_and_the_metadata(tiny_run, exported):
+    from ur10rl.kinematics import load_robot_model
+
+    assert set(exported) == {"pt", "pt2", "json"}
+    assert all(p.is_file() and p.parent == tiny_run for p in exported.values())
+    meta = json.loads(exported["json"].read_text())
+    model = load_robot_model("ur10")
+    assert meta["signature"] == "qd_cmd = policy(q, qd, target)"
+    assert meta["robot"]["name"] == "ur10" and meta["dt_s"] == 0.05
+    assert meta["joint_velocity_limits_rad_s"] == list(model.qd_max)
+    assert meta["success_tolerance_m"] == 0.02 and "Base" in meta["frame"]
+    layout = meta["observation"]["layout"]
+    assert [(e["name"], e["size"]) for e in layout] == list(OBSERVATION_LAYOUT)
+    assert layout[-1]["offset"] + layout[-1]["size"] == OBSERVATION_SIZE == meta["observation"]["size"]
+    assert meta["safety_filter"]["included"] is True and "latch" in meta["safety_filter"]
+    assert meta["files"]["pt2"]["batch"]["max"] == 255 and meta["files"]["pt"]["batch"]["max"] is None
+    assert meta["versions"]["torch"] == importlib.metadata.version("torch")
+    assert (
+        meta["source"]["run_dir"] == str(tiny_run.resolve())
+        and len(meta["source"]["checkpoint_sha256"]) == 64
+    )
+    assert not list(tiny_run.glob(".export-*"))  # the staging folder is gone
+
+
+def test_the_exported_policy_replays_the_env_step_for_step(tiny_run, exported):
+    """policy.pt, fed the env's state, returns the velocity the env applied (kinematic: qd after the step)."""
+    from ur10rl.export import load_trained_policy
+
+    trained = load_trained_policy(tiny_run)
+    scripted = torch.jit.load(str(exported["pt"]))
+    env = env_of(trained, 24, seed=5)
+    td = env.reset()
+    done = torch.zeros(24, dtype=torch.bool)
+    checked = 0
+    try:
+        for _ in range(40):
+            q, qd, target = env.q.clone(), env.qd.clone(), env.target.clone()
+            with set_interaction_type(InteractionType.DETERMINISTIC), torch.no_grad():
+                td = trained.actor(td)
+            asked = td["action"] * env.kin.qd_max
+            nxt = env.step(td)["next"]
+            with torch.no_grad():
+                out = scripted(q, qd, target)
+                info = scripted.forward_with_info(q, qd, target)
+            alive = ~done
+            assert (out - env.qd)[alive].abs().max() <= TOL
+            assert (info["qd_policy"] - asked)[alive].abs().max() <= TOL
+            assert torch.equal(info["qd_cmd"], out)
+            checked += int(alive.sum())
+            done |= nxt["done"].reshape(-1)
+            td = nxt
+    finally:
+        env.close()
+    assert checked > 24 * 10
+
+
+def test_torch_export_matches_the_eager_policy(tiny_run, exported):
+    from ur10rl.export import load_trained_policy
+
+    eager = load_trained_policy(tiny_run).deployed(True)
+    program = torch.export.load(str(exported["pt2"])).module()
+    torch.manual_seed(0)
+    for n in (1, 16):
+        q = torch.tensor([READY]) + 0.3 * torch.randn(n, 6)
+        qd, target = 0.2 * torch.randn(n, 6), torch.tensor([[0.6, 0.2, 0.4]]) + 0.1 * torch.randn(n, 3)
+        with torch.no_grad():
+            assert (program(q, qd, target) - eager(q, qd, target)).abs().max() <= TOL
+
+
+def test_the_deterministic_action_is_torchrls_even_when_tanh_saturates(tiny_run):
+    from tensordict import TensorDict
+
+    from ur10rl.export import actor_network, load_trained_policy
+
+    trained = load_trained_policy(tiny_run)
+    net = actor_network(trained.actor)
+    with torch.no_grad():
+        net[1][-1].weight.mul_(200.0)  # shared with the actor: its loc now saturates tanh
+        obs = 3.0 * torch.randn(64, OBSERVATION_SIZE)
+        with set_interaction_type(InteractionType.DETERMINISTIC):
+            expected = trained.actor(TensorDict({"observation": obs}, [64]))["action"]
+        limit = 1.0 - torch.finfo(torch.float32).resolution
+        mine = torch.tanh(net(obs)[0]).clamp(-limit, limit)
+    assert bool((expected.abs() >= limit).any())
+    assert torch.equal(mine, expected)
+
+
+def test_an_emergency_stop_zeroes_only_that_call(exported):
+    """Stateless: the latch is the caller's; the next call at a regular state moves again."""
+    policy = torch.jit.load(str(exported["pt"]))
+    home = torch.tensor([[0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]])  # doubly singular
+    ready = torch.tensor([READY])
+    target, qd = torch.tensor([[0.6, 0.2, 0.4]]), torch.zeros(1, 6)
+    with torch.no_grad():
+        stop = policy.forward_with_info(home, qd, target)
+        again = policy.forward_with_info(ready, qd, target)
+    assert bool(stop["emergency_stop"]) and int(stop["response"]) == 3
+    assert torch.equal(stop["qd_cmd"], torch.zeros(1, 6))
+    assert not bool(again["emergency_stop"]) and float(again["qd_cmd"].abs().max()) > 0.0
+
+
+def test_policy_pt_loads_and_runs_in_a_process_without_ur10rl(tmp_path, exported):
+    """-I -S: no site hooks (so no editable install), no cwd on the path; only torch's folder is added."""
+    from ur10rl.export import load_trained_policy
+
+    site = str(Path(torch.__file__).resolve().parents[1])
+    code = f"""
+import json, sys
+sys.path.append({site!r})
+try:
+    import ur10rl
+    raise SystemExit("ur10rl is importable here")
+except ImportError:
+    pass
+import torch
+policy = torch.jit.load({str(exported["pt"])!r})
+q = torch.tensor({[READY, [0.3, -1.2, 1.4, -1.8, -1.4, 0.2]]!r})
+with torch.no_grad():
+    out = policy(q, torch.zeros(2, 6), torch.tensor([[0.6, 0.2, 0.4], [0.4, -0.3, 0.5]]))
+assert out.dtype == torch.float32 and out.shape == (2, 6)
+print(json.dumps(out.tolist()))
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    argv = [sys.executable, "-I", "-S", "-c", code]
+    proc = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = torch.tensor(json.loads(proc.stdout.strip().splitlines()[-1]))
+    eager = load_trained_policy(exported["pt"].parent).deployed(True)
+    q = torch.tensor([READY, [0.3, -1.2, 1.4, -1.8, -1.4, 0.2]])
+    with torch.no_grad():
+        ref = eager(q, torch.zeros(2, 6), torch.tensor([[0.6, 0.2, 0.4], [0.4, -0.3, 0.5]]))
+    assert (got - ref).abs().max() <= TOL
+
+
+def test_export_without_the_filter_returns_the_bare_command(tiny_run, tmp_path):
+    from ur10rl.export import export_run, load_trained_policy
+
+    paths = export_run(tiny_run, tmp_path / "bare", with_filter=False, formats=("pt",))
+    bare = torch.jit.load(str(paths["pt"]))
+    assert json.loads(paths["json"].read_text())["safety_filter"]["included"] is False
+    eager = load_trained_policy(tiny_run).deployed(with_filter=False)
+    q = torch.tensor([[0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]])  # singular: a filter would stop
+    args = (q, torch.zeros(1, 6), torch.tensor([[0.6, 0.2, 0.4]]))
+    with torch.no_grad():
+        assert (bare(*args) - eager.policy_command(*args)).abs().max() <= TOL
+        assert float(bare(*args).abs().max()) > 0.0
+        assert not bool(bare.with_filter)
+
+
+@pytest.mark.slow
+def test_policy_onnx_runs_in_onnxruntime(tiny_run, tmp_path):
+    ort = pytest.importorskip("onnxruntime")
+    from ur10rl.export import export_run, load_trained_policy, onnx_available
+    from ur10rl.export.artifacts import _polynomial_solver
+
+    if not onnx_available():
+        pytest.skip("the onnx extra (onnx, onnxscript) is not installed")
+    trained = load_trained_policy(tiny_run)
+    paths = export_run(tiny_run, tmp_path / "onnx", formats=("onnx",))
+    session = ort.InferenceSession(str(paths["onnx"]), providers=["CPUExecutionProvider"])
+    # NORMAL states (Algorithm 5 at rest) away from the filter's thresholds, as the env starts them
+    env = env_of(trained, 32, seed=9)
+    try:
+        env.reset()
+        q, target = env.q.clone(), env.target.clone()
+    finally:
+        env.close()
+    qd = 0.05 * torch.randn(32, 6)
+    eager = _polynomial_solver(trained.deployed(True))  # the solver the ONNX graph uses
+    for rows in (slice(0, 1), slice(0, 32)):
+        feed = {"q": q[rows].numpy(), "qd": qd[rows].numpy(), "target": target[rows].numpy()}
+        (out,) = session.run(None, feed)
+        with torch.no_grad():
+            ref = eager(q[rows], qd[rows], target[rows])
+        assert out.shape == tuple(ref.shape) and (torch.from_numpy(out) - ref).abs().max() <= 1e-4
+
+
+def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ur10rl.cli.export", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+
+
+def test_cli_exports_and_bad_input_fails_in_one_line_writing_nothing(tiny_run, tmp_path):
+    out = run_cli([f"checkpoint={tiny_run}", f"out_dir={tmp_path / 'ok'}", "formats=[pt]"], tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert sorted(p.name for p in (tmp_path / "ok").iterdir()) == ["policy.json", "policy.pt"]
+    not_a_checkpoint = tmp_path / "notes.pt"
+    not_a_checkpoint.write_text("hello")
+    for bad in ([], [f"checkpoint={not_a_checkpoint}"]):
+        dest = tmp_path / "bad"
+        res = run_cli([*bad, f"out_dir={dest}"], tmp_path)
+        lines = [line for line in res.stderr.splitlines() if line.strip()]
+        assert res.returncode != 0 and len(lines) == 1 and lines[0].startswith("ur10rl-export:"), res.stderr
+        assert not dest.exists() or not any(dest.iterdir())
+    assert not (tmp_path / "outputs").exists()
+
+
+@pytest.mark.parametrize(
+    ("where", "formats", "message"),
+    [("missing", None, "no checkpoint"), ("run", ("pt", "tflite"), "unknown export format")],
+)
+def test_export_run_rejects_bad_input_before_writing(tiny_run, tmp_path, where, formats, message):
+    from ur10rl.export import export_run
+
+    source = tiny_run if where == "run" else tmp_path / "missing"
+    with pytest.raises((FileNotFoundError, ValueError), match=message):
+        export_run(source, tmp_path / "dest", formats=formats)
+    assert not (tmp_path / "dest").exists() or not any((tmp_path / "dest").iterdir())
+
+
+def test_the_export_config_composes_into_its_schema():
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from ur10rl.cli.export import ExportConfig
+    from ur10rl.paths import conf_dir
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = OmegaConf.to_object(compose("export", overrides=["checkpoint=x", "formats=[pt]"]))
+    assert isinstance(cfg, ExportConfig) and cfg.formats == ["pt"] and cfg.with_filter is True

@@ -1,0 +1,131 @@
+"""run_episode's outcomes on an in-process robot, and one real-time episode on the PyBullet backend."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from fakes import FakeRobot
+from policies import DLSPolicy, constant
+
+from ur10rl.kinematics import load_kinematics
+from ur10rl.robot import EpisodeInterrupted, Outcome, SafetyMonitor, run_episode
+
+
+def _target(robot, offset=(0.1, 0.05, -0.05)) -> np.ndarray:
+    kin = load_kinematics(robot.model, dtype=torch.float64)
+    return kin.forward(torch.from_numpy(robot.q))[:3, 3].numpy() + np.asarray(offset)
+
+
+def _finite(robot) -> bool:
+    return all(np.all(np.isfinite(cmd)) for _, cmd in robot.sent)
+
+
+@pytest.mark.parametrize("mode", ["speed", "servo"])
+def test_reaches_the_target_and_holds_the_command_between_steps(mode):
+    robot = FakeRobot()
+    result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05, mode=mode)
+    assert result.outcome == Outcome.REACHED
+    assert result.final_distance <= 0.02
+    stamps = np.array([s.controller_time for s in result.steps])
+    np.testing.assert_allclose(np.diff(stamps), 0.05, atol=robot.period)  # the policy runs every dt
+    assert len(robot.sent) > 5 * len(result.steps)  # the command is re-sent every 8 ms cycle
+    assert robot.sent[-1][0] == "stop"
+    assert result.to_dict()["outcome"] == "reached"
+    arrays = result.arrays()
+    assert arrays["q"].shape == (len(result.steps), 6) and arrays["response"].dtype == np.int64
+
+
+def test_moves_to_the_start_first_and_takes_a_filtering_controller():
+    from collections import namedtuple
+
+    Step = namedtuple("Step", "qd_policy qd_cmd response emergency_stop")
+    policy = DLSPolicy()
+    calls = []
+
+    def controller(q, qd, target):
+        cmd = policy(q, qd, target)
+        calls.append(cmd)
+        stop = torch.tensor([len(calls) > 3])
+        return Step(cmd, 0.5 * cmd, torch.zeros(1, dtype=torch.long), stop)
+
+    robot = FakeRobot()
+    start = robot.q + np.array([0.1, -0.1, 0.1, 0.0, 0.1, 0.0])
+    result = run_episode(
+        robot, controller, _target(robot, (0.3, 0.0, 0.0)), dt=0.05, start=start, safety_filter=None
+    )
+    assert robot.sent[0][0] == "move"
+    np.testing.assert_allclose(result.steps[0].q, start)
+    np.testing.assert_allclose(
+        result.steps[1].command, 0.5 * np.asarray(result.steps[1].policy_command), rtol=1e-6
+    )
+    assert result.outcome == Outcome.EMERGENCY_STOP and "controller" in result.reason
+
+
+def test_timeout():
+    robot = FakeRobot()
+    result = run_episode(robot, constant([0.0] * 6), _target(robot), dt=0.05, timeout_s=0.2)
+    assert result.outcome == Outcome.TIMEOUT
+    assert "not reached" in result.reason
+
+
+def test_non_finite_policy_output_is_an_emergency_stop_and_never_sent():
+    robot = FakeRobot()
+    result = run_episode(robot, constant([0.1, float("nan"), 0, 0, 0, 0]), _target(robot), dt=0.05)
+    assert result.outcome == Outcome.EMERGENCY_STOP
+    assert "non-finite" in result.reason
+    assert _finite(robot)
+    assert robot.halted is not None
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 7.0])
+def test_bad_joint_data_is_an_emergency_stop_with_a_protective_stop(bad):
+    robot = FakeRobot()
+    robot.corrupt = robot.q.copy()
+    robot.corrupt[1] = bad
+    result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05)
+    assert result.outcome == Outcome.EMERGENCY_STOP
+    assert ("protective_stop", 0) in [(kind, 0) for kind, _ in robot.sent]
+    assert _finite(robot)
+
+
+def test_lost_link_aborts():
+    robot = FakeRobot()
+    robot.link_error = "RTDE connection lost"
+    result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05)
+    assert (result.outcome, result.reason) == (Outcome.ABORTED, "RTDE connection lost")
+    assert robot.sent[-1][0] == "stop"
+
+
+def test_ctrl_c_stops_the_robot_and_carries_the_partial_result():
+    robot = FakeRobot()
+    robot.interrupt_at = 0.3
+    with pytest.raises(EpisodeInterrupted) as info:
+        run_episode(robot, DLSPolicy(speed=0.05), _target(robot, (0.3, 0.3, 0.0)), dt=0.05)
+    assert info.value.result.outcome == Outcome.ABORTED
+    assert len(info.value.result.steps) >= 5
+    assert robot.sent[-1][0] == "stop"
+
+
+def test_a_halted_robot_does_not_start():
+    robot = FakeRobot()
+    robot.halt("earlier emergency stop")
+    result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05)
+    assert result.outcome == Outcome.EMERGENCY_STOP
+    assert [kind for kind, _ in robot.sent if kind != "stop"] == []
+
+
+def test_pybullet_backend_reaches_a_target_in_real_time():
+    pytest.importorskip("pybullet")
+    from ur10rl.robot import PyBulletRobot
+
+    with PyBulletRobot("ur10") as robot, SafetyMonitor(robot) as monitor:
+        start = robot.state().q + np.array([0.2, -0.1, 0.1, 0.0, 0.2, 0.0])
+        kin = load_kinematics("ur10", dtype=torch.float64)
+        target = kin.forward(torch.from_numpy(start))[:3, 3].numpy() + np.array([0.1, 0.1, -0.05])
+        result = run_episode(
+            robot, DLSPolicy(), target, dt=0.05, timeout_s=20.0, monitor=monitor, start=start
+        )
+        np.testing.assert_allclose(result.steps[0].q, start, atol=2e-3)
+    assert result.outcome == Outcome.REACHED, result.reason
+    assert result.monitor_events and all(e["response"] == "NORMAL" for e in result.monitor_events)

@@ -1,0 +1,145 @@
+"""The ur_rtde backend, the monitor and the episode runner against the stand-in, faults included."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from policies import DLSPolicy, constant
+
+from ur10rl.kinematics import load_kinematics
+from ur10rl.robot import ModelMismatchError, Outcome, SafetyMonitor, make_robot, run_episode
+
+pytest.importorskip("rtde_control")
+
+# generous for a loaded 2-core machine in the tests that are not about the watchdog
+RELAXED = {"stale_timeout_s": 1.0}
+
+
+def _offset_target(model: str, q: np.ndarray, offset) -> np.ndarray:
+    kin = load_kinematics(model, dtype=torch.float64)
+    return kin.forward(torch.from_numpy(q))[:3, 3].numpy() + np.asarray(offset)
+
+
+def test_episode_reaches_target_with_monitor(ursim, tmp_path):
+    server = ursim()  # powered off, like URSim: the backend powers on and releases the brakes
+    notes = []
+    with make_robot("ursim", host=server.host, model="ur10", **RELAXED) as robot:
+        assert robot.generation == "cb3" and robot.period == pytest.approx(0.008)
+        start = robot.state().q + np.array([0.3, 0.1, -0.2, 0.0, 0.3, 0.0])
+        target = _offset_target("ur10", start, [0.15, 0.1, -0.1])
+        events = tmp_path / "monitor.jsonl"
+        with SafetyMonitor(robot, events=events, notify=notes.append) as monitor:
+            result = run_episode(
+                robot, DLSPolicy("ur10"), target, dt=0.05, timeout_s=30.0, monitor=monitor, start=start
+            )
+        np.testing.assert_allclose(result.steps[0].q, start, atol=1e-3)  # moveJ to the start first
+        assert result.outcome == Outcome.REACHED, result.reason
+        assert result.final_distance <= 0.02 + 0.01  # the arm brakes for one cycle after the last step
+        step = result.to_dict()["steps"][0]
+        assert set(step) >= {
+            "q",
+            "qd",
+            "command",
+            "tcp",
+            "mu",
+            "kappa",
+            "sigma_min",
+            "response",
+            "controller_time",
+        }
+        assert all(s.response == "NORMAL" for s in result.steps)
+        rows = events.read_text().splitlines()
+        assert len(rows) >= 2 and '"response": "NORMAL"' in rows[-1]
+        assert notes == []
+    commands = [e["command"] for e in server.events("dashboard")]
+    assert commands[:3] == ["get robot model", "PolyscopeVersion", "robotmode"]  # the model check comes first
+    assert "power on" in commands and "brake release" in commands
+    assert server.events("program_error") == []  # stop sent speedStop before stopJ
+    assert server.events("stop_script_command")  # close ended the control script
+
+
+def test_model_mismatch_is_refused_and_the_matching_model_runs(ursim):
+    server = ursim("--model", "ur10e", "--controller", "e-series")
+    with pytest.raises(ModelMismatchError, match=r"robot.model=ur10e"):
+        make_robot("ursim", host=server.host, model="ur10")
+    assert server.events("program_received") == []  # refused before anything could move
+    with make_robot("ursim", host=server.host, model="ur10e", **RELAXED) as robot:
+        assert robot.generation == "e-series" and robot.period == pytest.approx(0.002)
+        target = _offset_target("ur10e", robot.state().q, [0.1, 0.0, 0.05])
+        result = run_episode(robot, DLSPolicy("ur10e"), target, dt=0.05, timeout_s=30.0)
+    assert result.outcome == Outcome.REACHED, result.reason
+
+
+def test_monitor_stops_an_arm_driven_into_a_singularity(ursim):
+    # wrist 2 (q5) toward 0, a wrist singularity; no safety filter, so only the monitor stands in the way
+    server = ursim("--powered", "--q0=0,-1.5708,1.5708,-1.5708,-0.45,0")
+    notes = []
+    with make_robot("ursim", host=server.host, **RELAXED) as robot:
+        with SafetyMonitor(robot, notify=notes.append) as monitor:
+            result = run_episode(
+                robot,
+                constant([0, 0, 0, 0, 0.45, 0]),
+                [0.0, 0.0, 2.0],
+                dt=0.05,
+                timeout_s=30.0,
+                monitor=monitor,
+                safety_filter=None,
+            )
+        assert result.outcome == Outcome.EMERGENCY_STOP, result.reason
+        assert "monitor" in result.reason
+        responses = [e["response"] for e in result.monitor_events]
+        assert "WARNING" in responses and "EMERGENCY_STOP" in responses
+        assert any(e["action"] == "stopj" for e in result.monitor_events)
+        assert [n["notify"] for n in notes][-1] == "emergency_stop"
+        s = robot.state()
+        assert s.q[4] < 0.0  # stopped short of q5 = 0
+        assert np.all(np.abs(s.qd) < 1e-9)
+        assert robot.halted is not None
+        assert not robot.speed_j(np.full(6, 0.1), 1.0)  # the latch drops commands
+
+
+def test_nan_joint_data_is_an_emergency_stop(ursim):
+    # out-of-range data takes the same path (tests/robot/test_episode.py, test_monitor.py)
+    server = ursim("--powered", "--fault", "nan_q", "--fault-after", "0.5")
+    with make_robot("ursim", host=server.host, **RELAXED) as robot:
+        target = _offset_target("ur10", robot.state().q, [0.3, 0.3, -0.3])
+        sent = []
+        policy = DLSPolicy("ur10", speed=0.2)
+        result = run_episode(
+            robot, lambda *a: sent.append(policy(*a)) or sent[-1], target, dt=0.05, timeout_s=30
+        )
+        assert result.outcome == Outcome.EMERGENCY_STOP, result.reason
+        assert "non-finite" in result.reason
+        assert all(np.all(np.isfinite(s.command)) for s in result.steps)
+    assert server.events("protective_stop")  # the backend asked the controller for a protective stop
+
+
+def test_server_death_aborts_and_a_restarted_server_works(ursim):
+    server = ursim("--powered", "--fault", "die", "--fault-after", "1.0")
+    robot = make_robot("ursim", host=server.host)  # the default watchdog
+    target = _offset_target("ur10", robot.state().q, [0.3, 0.3, -0.3])
+    result = run_episode(robot, DLSPolicy("ur10", speed=0.2), target, dt=0.05, timeout_s=30)
+    assert server.wait_exit() == 3
+    assert result.outcome == Outcome.ABORTED
+    assert "lost" in result.reason or "stale" in result.reason
+    assert robot.halted is not None and not robot.speed_j(np.full(6, 0.1), 1.0)  # commanding has stopped
+    robot.close()  # returns although the controller is gone
+    again = ursim("--powered", host=server.host)
+    with make_robot("ursim", host=again.host, **RELAXED) as robot:
+        target = _offset_target("ur10", robot.state().q, [0.05, 0.05, 0.0])
+        assert run_episode(robot, DLSPolicy("ur10"), target, dt=0.05, timeout_s=30).outcome == Outcome.REACHED
+
+
+def test_stale_stream_aborts_the_episode(ursim):
+    server = ursim("--powered", "--fault", "freeze", "--fault-after", "1.0")
+    robot = make_robot("ursim", host=server.host, stale_timeout_s=0.1)
+    target = _offset_target("ur10", robot.state().q, [0.3, 0.3, -0.3])
+    result = run_episode(robot, DLSPolicy("ur10", speed=0.2), target, dt=0.05, timeout_s=30)
+    faults = server.events("fault")
+    detail = f"{result.outcome}: {result.reason}; ended at {result.ended_at}, faults {faults}"
+    assert result.outcome == Outcome.ABORTED, detail
+    assert "stale" in result.reason, detail
+    assert faults, detail
+    assert result.ended_at > faults[0]["time"], detail  # the freeze, not a slow machine before it
+    robot.close()

@@ -1,0 +1,140 @@
+"""What ``ur10rl-eval`` compares: controllers that map the robot state to a joint-velocity command.
+
+A ``Controller`` is called once per control period with the batch of arms it drives and returns a
+``StepCommand``. Every command goes through the same ``SafetyFilter`` (``guarded``) unless a method is
+evaluated without the safety layer, in which case the filter only reports what Algorithm 5 would have
+done. Three methods, one table:
+
+* ``policy``: the trained policy with its safety filter (``from_module`` on a ``DeployedPolicy`` or an
+  exported policy.pt, which carry the filter inside);
+* ``no_safety``: the same policy, its command passed through unfiltered;
+* ``classical``: Algorithm 1's singularity-aware IK goal, then joint-space or resolved-rate motion
+  (``ClassicalPlanner``), through the filter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple, Protocol
+
+import torch
+from torch import Tensor
+
+from ur10rl.evaluation.config import ClassicalConfig, ClassicalMode
+from ur10rl.kinematics import Kinematics
+
+__all__ = ["ClassicalPlanner", "Controller", "StepCommand", "from_module", "guarded"]
+
+Command = Callable[[Tensor, Tensor, Tensor], Tensor]  # (q, qd, target) -> qd (B, 6) rad/s
+
+
+class StepCommand(NamedTuple):
+    """One control step for B arms.
+
+    Attributes:
+        qd_policy: (B, 6) rad/s, what the method asked for.
+        qd_cmd: (B, 6) rad/s, what the robot executes (after the filter, if it is on).
+        response: (B,) int64, Algorithm 5 on the predicted configuration (reported even when off).
+        emergency_stop: (B,) bool, the filter stopped the arm: the episode ends (the latch).
+    """
+
+    qd_policy: Tensor
+    qd_cmd: Tensor
+    response: Tensor
+    emergency_stop: Tensor
+
+
+class Controller(Protocol):
+    """(q (B, 6) rad, qd (B, 6) rad/s, target (B, 3) m, Base frame) -> ``StepCommand``; float32."""
+
+    def __call__(self, q: Tensor, qd: Tensor, target: Tensor) -> StepCommand: ...
+
+
+def from_module(module) -> Controller:
+    """A controller from a ``DeployedPolicy`` or a loaded policy.pt (its ``forward_with_info``)."""
+
+    @torch.no_grad()
+    def step(q: Tensor, qd: Tensor, target: Tensor) -> StepCommand:
+        out = module.forward_with_info(q, qd, target)
+        return StepCommand(out["qd_policy"], out["qd_cmd"], out["response"], out["emergency_stop"])
+
+    return step
+
+
+def guarded(command: Command, safety_filter, enforce: bool = True) -> Controller:
+    """``command`` through ``safety_filter`` (stateless: explicit all-False latch); ``enforce=False``:
+    the command passes unchanged and the filter only reports Algorithm 5's response."""
+
+    @torch.no_grad()
+    def step(q: Tensor, qd: Tensor, target: Tensor) -> StepCommand:
+        raw = command(q, qd, target)
+        no_latch = torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
+        safe, info = safety_filter(q, raw, no_latch)
+        if enforce:
+            return StepCommand(raw, safe, info["response"], info["emergency_stop"])
+        return StepCommand(raw, raw, info["response"], no_latch)
+
+    return step
+
+
+class ClassicalPlanner:
+    """Algorithm 1's IK goal for each target, then motion toward it (a ``Command``, unfiltered).
+
+    Goals are solved when a row's target changes (the first call of an episode), seeded with the
+    current configuration, so the 2 pi representatives are the nearest ones. A target without a
+    solution (``planned`` False) gets a zero command.
+
+    Args:
+        kin: the arm (float64 recommended); its speed limits also cap the motion.
+        cfg: mode and gains (``ClassicalConfig``).
+        dt: control period in s.
+    """
+
+    def __init__(self, kin: Kinematics, cfg: ClassicalConfig, dt: float) -> None:
+        self.kin, self.cfg, self.dt = kin, cfg, float(dt)
+        self.target: Tensor | None = None
+        self.goal: Tensor | None = None
+        self.planned: Tensor | None = None
+
+    def _plan(self, q: Tensor, target: Tensor) -> None:
+        from ur10rl.kinematics import solve_ik
+
+        q, target = q.double(), target.double()
+        if self.target is None or self.target.shape != target.shape:
+            self.target = torch.full_like(target, float("nan"))
+            self.goal = torch.zeros_like(q)
+            self.planned = torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
+        new = (self.target != target).any(-1)
+        if bool(new.any()):
+            res = solve_ik(self.kin, target[new], q_seed=q[new])
+            self.goal[new] = torch.where(res.ok.unsqueeze(-1), res.q.double(), q[new])
+            self.planned[new] = res.ok
+            self.target[new] = target[new]
+
+    @torch.no_grad()
+    def __call__(self, q: Tensor, qd: Tensor, target: Tensor) -> Tensor:
+        self._plan(q, target)
+        qd_max = self.kin.qd_max.double().clamp(max=self.cfg.max_speed)
+        qx = q.double()
+        err = self.goal - qx
+        if self.cfg.mode is ClassicalMode.joint:
+            qd_cmd = err / self.dt
+        else:
+            qd_cmd = self._resolved_rate(qx, target.double(), err)
+        ratio = (qd_cmd.abs() / qd_max).amax(-1, keepdim=True).clamp(min=1.0)  # direction kept
+        qd_cmd = torch.where(self.planned.unsqueeze(-1), qd_cmd / ratio, torch.zeros_like(qd_cmd))
+        return qd_cmd.to(q.dtype)
+
+    def _resolved_rate(self, q: Tensor, target: Tensor, err: Tensor) -> Tensor:
+        """Damped least squares on the TCP error, plus the null-space pull toward the IK goal."""
+        c = self.cfg
+        pose, jac = self.kin.forward_and_jacobian(q)
+        jv = jac[..., :3, :]
+        e = target - pose[..., :3, 3]
+        speed = torch.linalg.vector_norm(e, dim=-1, keepdim=True)
+        v = e * c.tcp_gain * torch.clamp(c.max_tcp_speed / (c.tcp_gain * speed).clamp_min(1e-12), max=1.0)
+        eye3 = torch.eye(3, dtype=q.dtype, device=q.device)
+        pinv = jv.mT @ torch.linalg.inv(jv @ jv.mT + c.damping**2 * eye3)
+        null = torch.eye(6, dtype=q.dtype, device=q.device) - pinv @ jv
+        qd = (pinv @ v.unsqueeze(-1)).squeeze(-1) + c.null_gain * (null @ err.unsqueeze(-1)).squeeze(-1)
+        return qd

@@ -1,0 +1,95 @@
+"""policy.json: what a deployer needs beside the weights (robot, units, frame, limits, provenance)."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import platform
+from pathlib import Path
+from typing import Any
+
+from ur10rl.export.load import TrainedPolicy
+
+__all__ = ["SCHEMA", "policy_metadata"]
+
+SCHEMA = "ur10rl-policy/1"
+FRAME = "UR controller Base frame (= DH base frame; RTDE actual_TCP_pose, URScript 'base'), tool0"
+LATCH = (
+    "stateless: an emergency stop zeroes the command of that call only; the caller must stop the robot "
+    "and keep it stopped until an operator releases it (policy.pt: forward_with_info()['emergency_stop'])"
+)
+
+
+def _version(name: str) -> str | None:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def policy_metadata(
+    trained: TrainedPolicy, with_filter: bool, files: dict[str, tuple[str, int | None]]
+) -> dict[str, Any]:
+    """The JSON document; ``files`` maps a format to (file name, largest batch or None for any)."""
+    from ur10rl.envs.observations import OBSERVATION_LAYOUT, OBSERVATION_SIZE
+    from ur10rl.kinematics import load_robot_model
+
+    model = load_robot_model(trained.robot)
+    offset, layout = 0, []
+    for name, size in OBSERVATION_LAYOUT:
+        layout.append({"name": name, "offset": offset, "size": size})
+        offset += size
+    task = trained.task
+    return {
+        "schema": SCHEMA,
+        "signature": "qd_cmd = policy(q, qd, target)",
+        "inputs": {
+            "q": {"shape": ["B", 6], "dtype": "float32", "unit": "rad"},
+            "qd": {"shape": ["B", 6], "dtype": "float32", "unit": "rad/s"},
+            "target": {"shape": ["B", 3], "dtype": "float32", "unit": "m", "frame": "Base"},
+        },
+        "output": {"qd_cmd": {"shape": ["B", 6], "dtype": "float32", "unit": "rad/s", "hold_s": trained.dt}},
+        "deterministic": True,
+        "safety_filter": {"included": with_filter, "latch": LATCH, "config": trained.safety_dict()},
+        "robot": {
+            "name": model.name,
+            "controller": model.controller,
+            "joints": list(model.joints),
+            "dh": {"d": list(model.d), "a": list(model.a), "alpha": list(model.alpha)},
+        },
+        "dt_s": trained.dt,
+        "frame": FRAME,
+        "joint_velocity_limits_rad_s": list(model.qd_max),
+        "joint_position_limits_rad": {"min": list(model.q_min), "max": list(model.q_max)},
+        "success_tolerance_m": task.get("success_tolerance"),
+        "horizon_s": task.get("horizon_s"),
+        "observation": {"size": OBSERVATION_SIZE, "layout": layout},
+        "files": {
+            fmt: {"file": name, "batch": {"min": 1, "max": limit}} for fmt, (name, limit) in files.items()
+        },
+        "versions": {
+            "ur10rl": _version("ur10rl"),
+            "torch": _version("torch"),
+            "torchrl": _version("torchrl"),
+            "tensordict": _version("tensordict"),
+            "onnx": _version("onnx") if "onnx" in files else None,
+            "python": platform.python_version(),
+        },
+        "source": {
+            "run_dir": str(trained.checkpoint.parent.resolve()),
+            "checkpoint": str(trained.checkpoint.resolve()),
+            "checkpoint_sha256": _sha256(trained.checkpoint),
+            "frames": trained.frames,
+            "iteration": trained.iteration,
+            "algo": trained.config.get("algo"),
+            "seed": trained.config.get("seed"),
+        },
+    }
