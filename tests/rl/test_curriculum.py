@@ -51,7 +51,9 @@ def test_bad_curricula_are_rejected(window, stages, match):
 
 def test_episodes_of_a_stage_s_first_frames_are_not_recorded():
     # right after a stage starts only the quick successes have finished: they must not advance it
-    c = Curriculum(CurriculumConfig(window=4, stages=[Stage(0.1, 0.5), Stage(0.2, 0.5), Stage(None, 1.0)]), 100)
+    c = Curriculum(
+        CurriculumConfig(window=4, stages=[Stage(0.1, 0.5), Stage(0.2, 0.5), Stage(None, 1.0)]), 100
+    )
     assert not c.record(torch.ones(10, dtype=torch.bool), step=0)
     assert not c.record(torch.ones(10, dtype=torch.bool), step=99) and c.stage == 0 and not c.window
     assert c.record(torch.ones(4, dtype=torch.bool), step=100) and c.stage == 1

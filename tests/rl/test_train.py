@@ -136,7 +136,9 @@ def test_wandb_offline_writes_its_run_files(tmp_path, monkeypatch):
     assert list(tmp_path.rglob("*.wandb")), list(tmp_path.rglob("*"))
 
 
-@pytest.mark.parametrize(("logger", "pattern"), [("tensorboard", "events.out.tfevents.*"), ("mlflow", "success_rate")])
+@pytest.mark.parametrize(
+    ("logger", "pattern"), [("tensorboard", "events.out.tfevents.*"), ("mlflow", "success_rate")]
+)
 def test_tensorboard_and_mlflow_write_into_the_run_directory(tmp_path, monkeypatch, logger, pattern):
     from ur10rl.cli.train import _logger
 

@@ -226,17 +226,21 @@ def test_barrier_limits_the_approach_and_lets_the_arm_leave():
 
 def test_barrier_floor_lets_the_arm_into_the_warning_band_but_holds_it_above_the_floor():
     floor = TH.mu_critical
-    f = SafetyFilter(KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, barrier_floor=floor)
+    f = SafetyFilter(
+        KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, barrier_floor=floor
+    )
     q = near_warning_pose(0.7 * TH.mu_warning).unsqueeze(0)  # inside the warning band, above the floor
     mu, g = grad_mu(q)
     toward = -0.3 * g / g.norm()
-    out, info = f(q, toward)
+    out, _ = f(q, toward)
     bound = -f.barrier_rate * (mu - floor)
     assert (g * out).sum().item() < 0.0  # still moves toward lower mu, at a bounded rate
     assert (g * out).sum().item() >= bound.item() - 1e-12
     assert SafetyFilter.default(dt=DT).barrier_floor == load_safety_config().emergency.mu_critical
     with pytest.raises(ValueError, match="barrier_floor"):
-        SafetyFilter(KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, barrier_floor=1.0)
+        SafetyFilter(
+            KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, barrier_floor=1.0
+        )
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
@@ -244,15 +248,17 @@ def test_barrier_at_the_floor_keeps_motion_along_the_level_set(dtype):
     # regression: with mu at the floor the bound is 0, and a rounding-size negative rate once made the
     # final shrink 0, stopping every command there (arms stalled against the floor)
     floor = TH.mu_warning
-    f = SafetyFilter(KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, barrier_floor=floor)
+    f = SafetyFilter(
+        KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, barrier_floor=floor
+    )
     q = near_warning_pose(floor * 0.999).unsqueeze(0)
-    mu, g = grad_mu(q)
+    _, g = grad_mu(q)
     torch.manual_seed(1)
     stopped = 0
     for _ in range(50):
         v = torch.randn(1, 6, dtype=torch.float64)
         v = 0.2 * (v - (v * g).sum() / (g * g).sum() * g)  # tangent to the level set of mu
-        out, info = f(q.to(dtype), v.to(dtype))
+        out, _ = f(q.to(dtype), v.to(dtype))
         stopped += int(out.abs().max() == 0)
         f.reset()
     assert stopped == 0

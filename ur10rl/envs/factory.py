@@ -95,8 +95,13 @@ def make_env_from_config(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str = 
     from torchrl.envs import ParallelEnv
 
     kwargs = [
-        {"env_cfg": env_cfg, "task_cfg": task_cfg, "robot": robot, "seed": env_cfg.seed + 1000 * w,
-         "safety": safety}
+        {
+            "env_cfg": env_cfg,
+            "task_cfg": task_cfg,
+            "robot": robot,
+            "seed": env_cfg.seed + 1000 * w,
+            "safety": safety,
+        }
         for w in range(env_cfg.num_workers)
     ]
     return ParallelEnv(

@@ -82,7 +82,9 @@ def make_actor_critic(
     """Actor (``observation`` -> ``action``, log-prob kept) and critic (-> ``state_value``)."""
     norm = RunningNorm(obs_size)
     actor_net = nn.Sequential(
-        norm, _mlp(obs_size, action_size, hidden, ACTOR_OUT_GAIN), StateIndependentScale(action_size, init_std)
+        norm,
+        _mlp(obs_size, action_size, hidden, ACTOR_OUT_GAIN),
+        StateIndependentScale(action_size, init_std),
     )
     actor = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=["observation"], out_keys=["loc", "scale"]),

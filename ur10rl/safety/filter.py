@@ -213,7 +213,9 @@ class SafetyFilter(nn.Module):
             # rounding, and with a bound of 0 (mu at the floor) a rounding-size negative rate would
             # give shrink = 0 and stop the whole command, motion along the level set included.
             rate = (grad * qd).sum(-1)
-            eps = 2.220446049250313e-16 if dtype == torch.float64 else 1.1920928955078125e-07  # no finfo in TS
+            eps = (
+                2.220446049250313e-16 if dtype == torch.float64 else 1.1920928955078125e-07
+            )  # no finfo in TS
             tol = 64.0 * eps * torch.sqrt((grad * grad).sum(-1) * (qd * qd).sum(-1))
             violated = rate < bound - tol
             shrink = torch.where(
