@@ -1,7 +1,7 @@
 # PPO (§III.D): LayerNorm + tanh MLPs, clipped objective, GAE, gradient-norm clipping, KL-adaptive lr.
 frames_per_batch: 65536
 epochs: 4
-minibatches: 4
+minibatches: 8
 lr: 5.0e-4
 lr_min: 1.0e-5
 lr_max: 2.0e-3

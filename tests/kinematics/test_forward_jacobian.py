@@ -31,6 +31,17 @@ def test_fk_matches_dh_formula(robot, engine):
     assert np.array_equal(pose[:, 3], np.tile([0.0, 0.0, 0.0, 1.0], (200, 1)))
 
 
+@pytest.mark.parametrize("engine", ["analytic", "pk"])
+def test_position_is_the_pose_translation(engine):
+    kin = load_kinematics("ur10", dtype=torch.float64, engine=engine)
+    q = (torch.rand(3, 7, 6, dtype=torch.float64) * 2 - 1) * kin.q_max
+    assert kin.position(q).shape == (3, 7, 3)
+    assert torch.allclose(kin.position(q), kin.forward(q)[..., :3, 3], atol=1e-12)
+    if engine == "analytic":
+        scripted = torch.jit.script(kin.module)
+        assert torch.allclose(scripted.position(q), kin.position(q), atol=1e-12)
+
+
 def test_tool0_at_zero_matches_reference():
     kin = load_kinematics("ur10", dtype=torch.float64)
     p = kin.forward(torch.zeros(6))[:3, 3]

@@ -50,15 +50,49 @@ class ReachSampler:
         self.collision_free = collision_free
         self.min_tcp_height, self.min_target_distance = min_tcp_height, min_target_distance
 
-    def _valid(self, q: Tensor) -> tuple[Tensor, Tensor]:
-        state = self.kin.evaluate(q)
-        tcp = state.pose[..., :3, 3]
-        inside = ((q >= self.kin.q_min) & (q <= self.kin.q_max)).all(-1)
-        ok = inside & (tcp[..., 2] >= self.min_tcp_height) & self.is_normal(state.metrics)
-        if self.collision_free is not None and bool(ok.any()):
-            idx = ok.nonzero().squeeze(-1)
-            ok[idx] = self.collision_free(q[idx])  # checked last: the costliest test
-        return ok, tcp
+    def _first_valid(self, cand: Tensor, owner: Tensor, k: int, ok: Tensor, need: Tensor) -> Tensor:
+        """Indices into ``cand`` of the first ``need[o]`` valid candidates of each owner o < k.
+
+        Returns (k, max need) int64, -1 where an owner has fewer. ``ok`` (M,) pre-filters. The tests
+        run cheapest first on what is left (limits and TCP height from FK, then Algorithm 5 at rest,
+        then self-collision only on candidates that would be taken), so a batch of many candidates
+        costs a few FK passes, not a collision check each. Which candidates are taken does not
+        depend on this order: always the first valid ones.
+        """
+        kin = self.kin
+        tcp = kin.position(cand)
+        ok = ok & ((cand >= kin.q_min) & (cand <= kin.q_max)).all(-1) & (tcp[..., 2] >= self.min_tcp_height)
+        idx = ok.nonzero().squeeze(-1)
+        if idx.numel():
+            ok[idx] = self.is_normal(kin.metrics(cand[idx]))
+        checked = torch.zeros_like(ok)
+        while True:
+            taken = self._take(ok, owner, k, need)
+            if self.collision_free is None:
+                return taken
+            new = taken[taken >= 0]
+            new = new[~checked[new]]
+            if new.numel() == 0:
+                return taken
+            checked[new] = True
+            ok[new] = self.collision_free(cand[new])
+
+    @staticmethod
+    def _take(ok: Tensor, owner: Tensor, k: int, need: Tensor) -> Tensor:
+        """(k, max need): the first need[o] indices i with ok[i] and owner[i] == o, in index order."""
+        width = max(int(need.max()) if need.numel() else 0, 1)
+        out = torch.full((k, width), -1, dtype=torch.long, device=ok.device)
+        hits = ok.nonzero().squeeze(-1)
+        if hits.numel() == 0:
+            return out
+        who = owner[hits]  # candidates are grouped by owner in index order (repeat_interleave / arange)
+        order = torch.argsort(who, stable=True)
+        hits, who = hits[order], who[order]
+        start = torch.searchsorted(who, torch.arange(k, device=ok.device))
+        rank = torch.arange(hits.numel(), device=ok.device) - start[who]
+        keep = rank < need[who]
+        out[who[keep], rank[keep]] = hits[keep]
+        return out
 
     def _to_plane(self, q: Tensor, generator: torch.Generator) -> Tensor:
         """Turn q1 so the TCP lies at y = 0 (on either side of the base, at random)."""
@@ -80,10 +114,14 @@ class ReachSampler:
             m = max(2 * todo.numel(), 64)
             u = torch.rand(m, 6, generator=generator, dtype=kin.dtype, device=kin.device)
             cand = self._to_plane(kin.q_min + u * (kin.q_max - kin.q_min), generator)
-            ok, cand_tcp = self._valid(cand)
-            good = ok.nonzero().squeeze(-1)[: todo.numel()]
+            owner = torch.zeros(m, dtype=torch.long, device=kin.device)
+            need = torch.tensor([todo.numel()], device=kin.device)
+            good = self._first_valid(
+                cand, owner, 1, torch.ones(m, dtype=torch.bool, device=kin.device), need
+            )[0]
+            good = good[good >= 0]
             take = todo[: good.numel()]
-            q[take], tcp[take] = cand[good], cand_tcp[good]
+            q[take], tcp[take] = cand[good], kin.position(cand[good])
             todo = todo[good.numel() :]
             if todo.numel() == 0:
                 return q, tcp
@@ -128,8 +166,9 @@ class ReachSampler:
             k = todo.numel()
             if radius is None:
                 cand, cand_tcp = self.configurations(k, generator)
-                owner = torch.arange(k, device=q_start.device)
-                ok = torch.ones(k, dtype=torch.bool, device=q_start.device)
+                dist = (cand_tcp - tcp_start[todo]).norm(dim=-1)
+                found = dist >= self.min_target_distance
+                target[todo[found]] = cand_tcp[found]
             else:
                 # _TRIES candidates per start; joint steps of up to ~radius rad move the TCP by ~radius m
                 owner = torch.arange(k, device=q_start.device).repeat_interleave(_TRIES)
@@ -141,17 +180,13 @@ class ReachSampler:
                     shape[0], 1, generator=generator, dtype=q_start.dtype, device=q_start.device
                 )
                 cand = self._to_plane(q_start[todo][owner] + step * scale * radius, generator)
-                ok, cand_tcp = self._valid(cand)
-            dist = (cand_tcp - tcp_start[todo][owner]).norm(dim=-1)
-            ok = ok & (dist >= self.min_target_distance)
-            if radius is not None:
-                ok = ok & (dist <= radius)
-            # one accepted candidate per start (any will do: all are valid)
-            first = torch.full((k,), -1, dtype=torch.long, device=q_start.device)
-            hits = ok.nonzero().squeeze(-1).flip(0)
-            first[owner[hits]] = hits
-            found = first >= 0
-            target[todo[found]] = cand_tcp[first[found]]
+                cand_tcp = self.kin.position(cand)
+                dist = (cand_tcp - tcp_start[todo][owner]).norm(dim=-1)
+                near = (dist >= self.min_target_distance) & (dist <= radius)
+                ones = torch.ones(k, dtype=torch.long, device=q_start.device)
+                first = self._first_valid(cand, owner, k, near, ones)[:, 0]  # any valid one will do
+                found = first >= 0
+                target[todo[found]] = cand_tcp[first[found]]
             todo = todo[~found]
             if todo.numel() == 0:
                 break

@@ -58,6 +58,8 @@ class URAnalytic(nn.Module):
         w_base = torch.tensor(base_matrix(d, a), dtype=f64).t().contiguous()  # (52, 3K)
         w_plane = torch.tensor(matrix(forms["jac"] + forms["shoulder"]), dtype=f64).t().contiguous()
         self.register_buffer("w_base", w_base, persistent=False)
+        # the pose's translation column (entries 3, 7, 11 of the row-major 4x4): position-only FK
+        self.register_buffer("w_position", w_base[[3, 7, 11]].contiguous(), persistent=False)
         self.register_buffer("w_plane", w_plane, persistent=False)  # (37, K): plane J | shoulder factor
 
     def _monomials(self, q: Tensor) -> tuple[Tensor, Tensor]:
@@ -111,6 +113,13 @@ class URAnalytic(nn.Module):
         """Pose of tool0 (*B, 4, 4) and geometric Jacobian (*B, 6, 6), both in the Base frame."""
         mono, trig = self._monomials(q)
         return self._base(q, mono, trig)
+
+    @torch.jit.export
+    def position(self, q: Tensor) -> Tensor:
+        """Position of tool0 (*B, 3) in the Base frame, m: the pose's translation alone (3 of 52 rows)."""
+        mono, trig = self._monomials(q)
+        full = torch.cat([mono, trig[1:2] * mono, trig[8:9] * mono], 0)
+        return (self.w_position.to(mono.dtype) @ full).t().reshape(q.shape[:-1] + (3,))
 
     @torch.jit.export
     def forward_kinematics(self, q: Tensor) -> Tensor:

@@ -88,6 +88,13 @@ class Kinematics:
             return pose.reshape(*q.shape[:-1], 4, 4)
         return self.module.forward_kinematics(q)
 
+    def position(self, q: Tensor) -> Tensor:
+        """Position of tool0 in the Base frame, (*B, 3) m: ``forward(q)[..., :3, 3]`` for less work."""
+        q = self._check(q)
+        if self.engine == "pk":
+            return self.forward(q)[..., :3, 3]
+        return self.module.position(q)
+
     def jacobian(self, q: Tensor) -> Tensor:
         """Geometric Jacobian of tool0, (*B, 6, 6), rows [v (m/s); omega (rad/s)] in the Base frame."""
         q = self._check(q)

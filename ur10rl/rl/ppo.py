@@ -38,7 +38,7 @@ class PPOConfig:
 
     frames_per_batch: int = 65536
     epochs: int = 4
-    minibatches: int = 4
+    minibatches: int = 8
     lr: float = 5e-4
     lr_min: float = 1e-5
     lr_max: float = 2e-3
