@@ -28,6 +28,10 @@ filter:
     # Algorithm 5 says) but mu never falls into CRITICAL. A floor at mu_warning walls off more
     # than half of joint space (median mu 0.044, REFERENCE §2): arms stall against it.
     floor: ${...emergency.mu_critical}
+  # Speed governor (ours): a command that would land in Algorithm 5's critical band (mu < 0.01 or
+  # kappa > 100) faster than qd_stop is slowed to just under qd_stop first, instead of reaching
+  # Algorithm 5 as an emergency stop for its speed alone. mu < mu_stop or kappa > kappa_stop still stop.
+  speed_governor: true
   # Fuzzy class -> velocity scale (ours), applied to the hard label of the predicted state. Off by
   # default: the argmax label of Algorithm 2 jumps between far-apart classes when activations tie
   # (docs/safety.md, "Labels"), so the scale would jump too. To enable, map every class to [0, 1],

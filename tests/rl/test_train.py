@@ -178,3 +178,35 @@ def test_training_runs_on_the_pybullet_env(tmp_path):
                     "algo.frames_per_batch=512", "total_frames=1024", "eval_episodes=8"])  # fmt: skip
     result = train(cfg, tmp_path)
     assert (tmp_path / "checkpoint.pt").is_file() and result["episodes"] == 8
+
+
+def test_a_short_run_learns_against_the_untrained_policy():
+    """A few PPO iterations on nearby targets: on the same fixed episodes, the deterministic policy
+    brings the TCP closer to the target in 1 s than the untrained one (which barely moves)."""
+    from tensordict.nn import InteractionType, set_interaction_type
+
+    from ur10rl.envs import make_env
+    from ur10rl.rl.curriculum import Curriculum, CurriculumConfig, Stage
+    from ur10rl.rl.ppo import PPOConfig, PPOTrainer
+
+    @torch.no_grad()
+    def progress(actor) -> float:  # mean distance gained over 20 steps, m
+        env = make_env("kinematic", num_envs=64, seed=777, task_overrides={"curriculum_radius": 0.2})
+        td = env.reset()
+        start = td["info", "distance"].clone()
+        with set_interaction_type(InteractionType.DETERMINISTIC):
+            for _ in range(20):
+                td = env.step(actor(td))["next"]
+        env.close()
+        return float((start - td["info", "distance"]).mean())
+
+    torch.manual_seed(0)
+    env = make_env("kinematic", num_envs=256, seed=0)
+    cfg = PPOConfig(frames_per_batch=8192)
+    trainer = PPOTrainer(env, cfg, Curriculum(CurriculumConfig(stages=[Stage(0.2, 1.0)])))
+    untrained = progress(trainer.actor)
+    for _ in range(6):
+        trainer.iteration_step()
+    trained = progress(trainer.actor)
+    env.close()
+    assert trained > untrained + 0.01, (untrained, trained)

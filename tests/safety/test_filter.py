@@ -43,6 +43,9 @@ def filters():
         "default": make(),
         "plain": make(barrier=False),
         "scaled": make(class_scale=[0.0, 0.1, 0.5, 1.0, 1.0, 1.0]),
+        "governed": SafetyFilter(
+            KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, speed_governor=True
+        ),
     }
 
 
@@ -262,6 +265,39 @@ def test_barrier_at_the_floor_keeps_motion_along_the_level_set(dtype):
         stopped += int(out.abs().max() == 0)
         f.reset()
     assert stopped == 0
+
+
+@settings(max_examples=80, deadline=None)
+@given(batch=batches(values=st.floats(-5.0, 5.0)))
+def test_the_speed_governor_stops_only_where_mu_or_kappa_alone_would(filters, batch):
+    # with the governor an emergency stop needs mu < mu_stop or kappa > kappa_stop (or NaN) at the
+    # predicted configuration: never speed alone; and the governed command is never faster than the plain
+    plain, governed = filters["plain"], filters["governed"]
+    q, qd_cmd = batch
+    for f in (plain, governed):
+        f.reset()
+    out_p, info_p = plain(q, qd_cmd)
+    out_g, info_g = governed(q, qd_cmd)
+    th = governed.thresholds
+    by_metrics = (info_g["manipulability"] < th.mu_stop) | (info_g["condition_number"] > th.kappa_stop)
+    assert bool((~info_g["emergency_stop"] | by_metrics).all())
+    assert bool((out_g.abs().amax(-1) <= out_p.abs().amax(-1) + 1e-9).all() | info_p["emergency_stop"].any())
+    assert bool((out_g.abs() <= governed.qd_max + 1e-12).all())
+
+
+def test_the_speed_governor_turns_a_fast_critical_command_into_a_slow_one():
+    g = SafetyFilter(KIN, FuzzySafety.default(), TH, dt=DT, barrier=False, barrier_rate=RATE, speed_governor=True)
+    p = make(barrier=False)
+    q = near_warning_pose(0.7 * TH.mu_critical).unsqueeze(0)  # critical band by mu, above mu_stop
+    cmd = torch.full((1, 6), 0.3, dtype=torch.float64)
+    cmd[0, 0] = 1.5  # base turn: mu unchanged, max |qd| 1.5 > qd_stop
+    _, info = p(q, cmd)
+    assert bool(info["emergency_stop"].item())  # Algorithm 5 alone: stopped for its speed
+    out, info = g(q, cmd)
+    assert not bool(info["emergency_stop"].item())
+    assert info["response"].item() == Response.CRITICAL_WARNING.value
+    assert out.abs().max().item() <= TH.qd_stop * TH.scale_critical + 1e-9
+    assert torch.allclose(out / out.norm(), cmd / cmd.norm(), atol=1e-9)  # direction kept
 
 
 @settings(max_examples=60, deadline=None)

@@ -16,6 +16,9 @@ Layout (float32, ``OBSERVATION_LAYOUT``), Base frame, unitless after scaling:
     bearing       (2)  sin, cos of the target's azimuth minus the TCP's about the Base z axis: how far
                        and which way the base joint must turn, which together with q_frac tells the
                        policy when to go the long way round instead of into the base's limit
+    base_turn     (1)  that turn, taken the long way (-+ 2 pi) where the short way would pass the
+                       base's limit (limits symmetric, +-q_max), /pi: the base joint at its limit
+                       was the commonest end of failed episodes
     log_mu        (1)  log10(manipulability), /3 (spans decades)
     log_kappa     (1)  log10(condition number), /3
     sigma_min     (1)  smallest singular value
@@ -35,7 +38,8 @@ __all__ = ["OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "build_observation"]
 
 OBSERVATION_LAYOUT = (
     ("q_frac", 6), ("sin_q", 6), ("cos_q", 6), ("qd_frac", 6), ("target", 3), ("tcp", 3),
-    ("to_target", 3), ("distance", 1), ("direction", 3), ("bearing", 2), ("log_distance", 1),
+    ("to_target", 3), ("distance", 1), ("direction", 3), ("bearing", 2), ("base_turn", 1),
+    ("log_distance", 1),
     ("log_mu", 1), ("log_kappa", 1), ("sigma_min", 1), ("fuzzy_score", 1),
 )  # fmt: skip
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_LAYOUT)
@@ -57,6 +61,12 @@ def build_observation(
     to_target = target - tcp
     distance = torch.linalg.vector_norm(to_target, dim=-1, keepdim=True)
     turn = torch.atan2(target[..., 1], target[..., 0]) - torch.atan2(tcp[..., 1], tcp[..., 0])
+    short = torch.remainder(turn + torch.pi, 2 * torch.pi) - torch.pi  # (-pi, pi]
+    goal = q[..., 0] + short
+    lim = q_max[0]
+    base_turn = torch.where(
+        goal > lim, short - 2 * torch.pi, torch.where(goal < -lim, short + 2 * torch.pi, short)
+    )
     scalars = torch.stack(
         [
             torch.log10(distance.squeeze(-1) + 1e-3) / 3.0,
@@ -67,8 +77,9 @@ def build_observation(
         ],
         -1,
     )
+    bearing = torch.stack([torch.sin(turn), torch.cos(turn), base_turn / torch.pi], -1)
     parts = [
         q / q_max, torch.sin(q), torch.cos(q), qd / qd_max, target, tcp, to_target,
-        distance, to_target / (distance + 1e-3), torch.stack([torch.sin(turn), torch.cos(turn)], -1), scalars,
+        distance, to_target / (distance + 1e-3), bearing, scalars,
     ]  # fmt: skip
     return torch.cat(parts, -1).float()

@@ -79,10 +79,11 @@ class BarrierConfig:
 
 @dataclass
 class FilterConfig:
-    """The action safety filter: control period (s), barrier, fuzzy class -> velocity scale."""
+    """The action safety filter: control period (s), barrier, speed governor, fuzzy class -> scale."""
 
     dt: float
     barrier: BarrierConfig
+    speed_governor: bool
     class_scale: dict[str, float] | None
 
     def validate(self) -> FilterConfig:

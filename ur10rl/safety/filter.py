@@ -8,7 +8,10 @@ joint velocity (*B, 6) (rad/s) to the velocity the robot may execute, in this or
    within ``qd_max``; position limits one control period ``dt`` ahead: a joint whose next position
    would pass a limit is slowed to stop on it (a joint beyond it may only move back).
 3. Algorithm 5 on the predicted next configuration q + qd dt: its scale (1, 0.5, 0.1) or a stop;
-   an emergency stop latches until ``reset``.
+   an emergency stop latches until ``reset``. With the speed governor (ours, ``speed_governor``),
+   a command that would land in Algorithm 5's critical band faster than ``qd_stop`` is first slowed
+   to just under ``qd_stop`` (direction kept): Algorithm 5 would stop the arm for its speed alone,
+   and slowing down is what that branch asks for. Stops by mu < mu_stop or kappa > kappa_stop stay.
 4. Singularity barrier (optional): with g = d mu / dq (closed form), enforce
    g . qd >= -rate * max(mu - floor, 0) by removing the smallest part of qd along g (floor:
    ``barrier_floor``, Algorithm 5's mu_critical by default in ``conf/safety/default.yaml``). Motion
@@ -49,6 +52,7 @@ class SafetyFilter(nn.Module):
         barrier: enable step 4.
         barrier_rate: the barrier's rate in 1/s.
         barrier_floor: the manipulability the barrier keeps the arm above; None: ``mu_warning``.
+        speed_governor: slow critical-band commands to ``qd_stop`` before Algorithm 5 (step 3).
         class_scale: velocity scale per fuzzy class (``CLASSES`` order), or None to skip step 5.
     """
 
@@ -57,6 +61,7 @@ class SafetyFilter(nn.Module):
     barrier: bool
     barrier_rate: float
     barrier_floor: float
+    speed_governor: bool
     use_class_scale: bool
 
     def __init__(
@@ -69,6 +74,7 @@ class SafetyFilter(nn.Module):
         barrier_rate: float,
         class_scale: list[float] | None = None,
         barrier_floor: float | None = None,
+        speed_governor: bool = False,
     ) -> None:
         super().__init__()
         if not dt > 0.0 or not barrier_rate > 0.0:
@@ -82,6 +88,7 @@ class SafetyFilter(nn.Module):
         self.barrier_floor = float(thresholds.mu_warning if barrier_floor is None else barrier_floor)
         if not 0.0 <= self.barrier_floor <= thresholds.mu_warning:
             raise ValueError(f"barrier_floor must be in [0, mu_warning], got {self.barrier_floor}")
+        self.speed_governor = bool(speed_governor)
         self.use_class_scale = class_scale is not None
         scales = class_scale if class_scale is not None else [1.0] * len(CLASSES)
         if len(scales) != len(CLASSES) or any(not 0.0 <= s <= 1.0 for s in scales):
@@ -113,6 +120,7 @@ class SafetyFilter(nn.Module):
             barrier_rate=c.filter.barrier.rate,
             class_scale=scale,
             barrier_floor=c.filter.barrier.floor,
+            speed_governor=c.filter.speed_governor,
         )
 
     @classmethod
@@ -192,6 +200,18 @@ class SafetyFilter(nn.Module):
         # 3. Algorithm 5 on the predicted configuration
         q_next = q + qd * self.dt
         mu_next, kappa_next, _ = self.kinematics.metrics(q_next)
+        if self.speed_governor:
+            th = self.thresholds
+            speed = qd.abs().amax(-1)
+            critical = (mu_next < th.mu_critical) | (kappa_next > th.kappa_critical)
+            cap = critical & (speed > th.qd_stop)
+            if bool(cap.any()):
+                rows = cap.nonzero().squeeze(-1)
+                slow = qd[rows] * ((th.qd_stop * (1.0 - 1e-6)) / speed[rows]).unsqueeze(-1)
+                qd = qd.index_copy(0, rows, slow)
+                mu_c, kappa_c, _ = self.kinematics.metrics(q[rows] + slow * self.dt)
+                mu_next = mu_next.index_copy(0, rows, mu_c)
+                kappa_next = kappa_next.index_copy(0, rows, kappa_c)
         alg5 = emergency_response(mu_next, kappa_next, qd, self.thresholds)
         stop = (alg5.response == Response.EMERGENCY_STOP.value) | ~finite
         now_latched = was_latched | stop
