@@ -1,15 +1,42 @@
 # ur10rl-eval: a trained (checkpoint=) or exported (policy=) policy against the baselines on one held-out
 # set (ur10rl.evaluation, docs/export_eval.md). Units m, rad, s; targets in the controller Base frame.
 # This folder is ur10rl-eval's own config search path: in conf/ the robot backends' group conf/backend/
-# would claim the key `backend` (Hydra reads `backend=...` as a group choice there). Everything else the
-# evaluation needs (robot, task, safety) comes from the checkpoint or policy.json.
+# would claim the key `backend` (Hydra reads `backend=...` as a group choice there); `robot:` and
+# `monitor:` below override conf/backend/ursim.yaml and conf/monitor/default.yaml instead. Everything else
+# the evaluation needs (robot model, task, safety) comes from the checkpoint or policy.json.
 defaults:
   - eval_schema
   - _self_
 
 checkpoint: null        # checkpoint.pt or a run directory; or:
 policy: null            # an exported policy.pt (policy.json beside it)
-backend: kinematic      # kinematic | pybullet (one in-process world of `episodes` arms)
+backend: kinematic      # kinematic | pybullet (one in-process world of `episodes` arms) | ursim (a ur_rtde
+                        # controller: URSim, a real arm or ur10rl-ursim; one real-time episode at a time)
+preset: null            # paper_demo: the paper's demo episode (conf/demo/paper.yaml) instead of held-out pairs
+robot:                  # backend=ursim. null: conf/backend/ursim.yaml's value (host 127.0.0.1, ...)
+  host: null            # the controller (ur_rtde's ports are fixed: 30004, 29999, 30003)
+  model: null           # ur10 | ur10e, checked against the controller; null: the policy's robot
+  control_hz: null
+  mode: null            # speed | servo
+  acceleration: null
+  deceleration: null
+  servo_lookahead: null
+  servo_gain: null
+  stale_timeout_s: null # the watchdog (0.08 s); raise it on a loaded machine
+  power_on: null
+  stop_script_on_close: null
+  move_speed: 1.05      # rad/s, the moveJ to each episode's start
+  move_acceleration: 1.4  # rad/s^2
+  move_timeout_s: 60.0
+  # A controller protective stop with sane joint data (e.g. a joint at its limit) ends the episode as a
+  # protective stop. true: unlock it over the dashboard and go on (URSim, the stand-in); false: end the
+  # evaluation there, as on a real arm, where an operator inspects the cause first.
+  unlock_protective_stop: false
+monitor:                # backend=ursim: the safety monitor. null: conf/monitor/default.yaml's value
+  enabled: null
+  events: null          # monitor.jsonl in the run directory, every line tagged with method and episode
+  console: false        # true: the live rich view of each episode; false: one log line per episode
+  velocity_warning: null
 episodes: null          # null: every row of the files, or 200 sampled pairs; N: the first N / N sampled
 seed: 12345             # sampled pairs (the env's own sampler, whole workspace); no training seed uses it
 eval:

@@ -286,7 +286,9 @@ def test_the_speed_governor_stops_only_where_mu_or_kappa_alone_would(filters, ba
 
 
 def test_the_speed_governor_turns_a_fast_critical_command_into_a_slow_one():
-    g = SafetyFilter(KIN, FuzzySafety.default(), TH, dt=DT, barrier=False, barrier_rate=RATE, speed_governor=True)
+    g = SafetyFilter(
+        KIN, FuzzySafety.default(), TH, dt=DT, barrier=False, barrier_rate=RATE, speed_governor=True
+    )
     p = make(barrier=False)
     q = near_warning_pose(0.7 * TH.mu_critical).unsqueeze(0)  # critical band by mu, above mu_stop
     cmd = torch.full((1, 6), 0.3, dtype=torch.float64)

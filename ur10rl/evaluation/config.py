@@ -5,7 +5,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-__all__ = ["BASELINES", "Backend", "ClassicalConfig", "ClassicalMode", "EvalConfig", "HeldOutConfig"]
+__all__ = [
+    "BASELINES",
+    "Backend",
+    "ClassicalConfig",
+    "ClassicalMode",
+    "EvalConfig",
+    "HeldOutConfig",
+    "MonitorSettings",
+    "Preset",
+    "RobotSettings",
+]
 
 BASELINES = ("classical", "no_safety")
 
@@ -15,6 +25,13 @@ class Backend(StrEnum):
 
     kinematic = "kinematic"
     pybullet = "pybullet"
+    ursim = "ursim"  # a ur_rtde controller: URSim, a real arm, or ur10rl-ursim
+
+
+class Preset(StrEnum):
+    """A fixed episode set instead of the held-out pairs."""
+
+    paper_demo = "paper_demo"  # the paper's URSim demonstration (§V.D, conf/demo/paper.yaml)
 
 
 class ClassicalMode(StrEnum):
@@ -45,12 +62,51 @@ class ClassicalConfig:
 
 
 @dataclass
+class RobotSettings:
+    """``backend=ursim``: the controller. A null field keeps ``conf/backend/ursim.yaml``'s value (see
+    ``ur10rl.robot.BackendConfig``); ``model`` null is the policy's robot. The move to each episode's
+    start (moveJ) uses ``move_speed`` rad/s and ``move_acceleration`` rad/s^2, within ``move_timeout_s``.
+    ``unlock_protective_stop``: after a controller protective stop with sane joint data (a joint at its
+    limit) unlock it over the dashboard and go on; False ends the evaluation there (a real arm)."""
+
+    host: str | None = None
+    model: str | None = None
+    control_hz: float | None = None
+    mode: str | None = None
+    acceleration: float | None = None
+    deceleration: float | None = None
+    servo_lookahead: float | None = None
+    servo_gain: float | None = None
+    stale_timeout_s: float | None = None
+    power_on: bool | None = None
+    stop_script_on_close: bool | None = None
+    move_speed: float = 1.05
+    move_acceleration: float = 1.4
+    move_timeout_s: float = 60.0
+    unlock_protective_stop: bool = False
+
+
+@dataclass
+class MonitorSettings:
+    """``backend=ursim``: the safety monitor (Algorithm 4). A null field keeps
+    ``conf/monitor/default.yaml``'s value; ``events`` is relative to the run directory."""
+
+    enabled: bool | None = None
+    events: str | None = None
+    console: bool | None = False  # the live view per episode; the evaluation logs a line per episode
+    velocity_warning: float | None = None
+
+
+@dataclass
 class EvalConfig:
     """``conf/evaluate/eval.yaml``: what to evaluate (``checkpoint`` or ``policy``), where, against what."""
 
     checkpoint: str | None = None  # checkpoint.pt or run directory
     policy: str | None = None  # an exported policy.pt (policy.json beside it)
     backend: Backend = Backend.kinematic
+    preset: Preset | None = None  # paper_demo: the paper's demo episode instead of held-out pairs
+    robot: RobotSettings = field(default_factory=RobotSettings)  # backend=ursim
+    monitor: MonitorSettings = field(default_factory=MonitorSettings)  # backend=ursim
     episodes: int | None = None  # None: every row of the files, else 200 sampled pairs
     seed: int = 12345  # sampled pairs; differs from every training seed
     eval: HeldOutConfig = field(default_factory=HeldOutConfig)
@@ -76,6 +132,16 @@ class EvalConfig:
             bad.append("classical: max_speed, tcp_gain, max_tcp_speed, damping must be > 0, null_gain >= 0")
         if self.plot_episodes < 0:
             bad.append("plot_episodes must be >= 0")
+        r = self.robot
+        if self.backend != Backend.ursim and (r.host is not None or r.model is not None):
+            bad.append(f"robot.host / robot.model apply to backend=ursim, not backend={self.backend}")
+        if min(r.move_speed, r.move_acceleration, r.move_timeout_s) <= 0:
+            bad.append("robot.move_speed, robot.move_acceleration and robot.move_timeout_s must be > 0")
+        if self.preset == Preset.paper_demo:
+            if self.eval.starts_file is not None:
+                bad.append("preset=paper_demo runs the paper's own start and target: drop eval.starts_file")
+            if self.episodes not in (None, 1):
+                bad.append(f"preset=paper_demo is one episode, got episodes={self.episodes}")
         if bad:
             raise ValueError("; ".join(bad))
         return self

@@ -82,7 +82,8 @@ class ClassicalPlanner:
 
     Goals are solved when a row's target changes (the first call of an episode), seeded with the
     current configuration, so the 2 pi representatives are the nearest ones. A target without a
-    solution (``planned`` False) gets a zero command.
+    solution (``planned`` False) gets a zero command. ``planned_for(targets)`` answers per target for
+    every episode so far, whether they ran as one batch or one at a time (a robot backend).
 
     Args:
         kin: the arm (float64 recommended); its speed limits also cap the motion.
@@ -95,6 +96,16 @@ class ClassicalPlanner:
         self.target: Tensor | None = None
         self.goal: Tensor | None = None
         self.planned: Tensor | None = None
+        self._solved: dict[tuple[float, ...], bool] = {}  # float32 target -> a goal was found
+
+    @staticmethod
+    def _key(target: Tensor) -> tuple[float, ...]:
+        return tuple(target.float().tolist())
+
+    def planned_for(self, targets: Tensor) -> Tensor:
+        """(M,) bool: whether the latest solve for each target (M, 3) m found a goal (True if never
+        solved: an episode that ended before its first command had nothing to plan)."""
+        return torch.tensor([self._solved.get(self._key(t), True) for t in targets.cpu()], dtype=torch.bool)
 
     def _plan(self, q: Tensor, target: Tensor) -> None:
         from ur10rl.kinematics import solve_ik
@@ -110,6 +121,8 @@ class ClassicalPlanner:
             self.goal[new] = torch.where(res.ok.unsqueeze(-1), res.q.double(), q[new])
             self.planned[new] = res.ok
             self.target[new] = target[new]
+            for t, ok in zip(target[new].cpu(), res.ok.cpu().tolist(), strict=True):
+                self._solved[self._key(t)] = bool(ok)
 
     @torch.no_grad()
     def __call__(self, q: Tensor, qd: Tensor, target: Tensor) -> Tensor:

@@ -1,7 +1,8 @@
 """From a ``Rollout`` to per-step quantities (TCP, metrics, fuzzy class) and the table's numbers.
 
 Everything is recomputed from the recorded joint states with the kinematics and the fuzzy layer (float64,
-hard mode: Algorithm 2 as written), so every backend is judged the same way.
+hard mode: Algorithm 2 as written), so every backend is judged the same way. The one exception is the TCP:
+a robot backend reports its own (``Rollout.tcp``, from ``actual_TCP_pose``), and distances use it.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ur10rl.evaluation.runners import Outcome, Rollout
+from ur10rl.evaluation.rollout import Outcome, Rollout
 from ur10rl.safety import CLASSES, Response
 
 __all__ = ["Derived", "derive", "summarize", "wilson_interval"]
@@ -49,11 +50,12 @@ class Derived:
 
 @torch.no_grad()
 def derive(rollout: Rollout, kin, fuzzy) -> Derived:
-    """TCP, distance, mu, kappa, sigma_min and the fuzzy class at every recorded state."""
+    """TCP, distance, mu, kappa, sigma_min and the fuzzy class at every recorded state (the TCP is the
+    robot's own reading when the rollout has one, else the kinematics' tool0)."""
     m, t1 = rollout.q.shape[:2]
     q = rollout.q.double().reshape(-1, 6)
     state = kin.evaluate(q)
-    tcp = state.pose[..., :3, 3].reshape(m, t1, 3)
+    tcp = state.pose[..., :3, 3].reshape(m, t1, 3) if rollout.tcp is None else rollout.tcp.double()
     metrics = [x.reshape(m, t1) for x in state.metrics]
     speed = rollout.qd.double().abs().mean(-1).reshape(-1)
     label = fuzzy(state.metrics.manipulability, state.metrics.condition_number, speed, True).label

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ur10rl.evaluation.metrics import Derived
-from ur10rl.evaluation.runners import Rollout
+from ur10rl.evaluation.rollout import Rollout
 from ur10rl.safety import CLASSES
 
 __all__ = ["format_table", "plot_methods", "save_trajectories"]
@@ -39,6 +39,8 @@ def format_table(summaries: dict[str, dict]) -> str:
     add("protective stops / collisions", lambda s: f"{s['outcomes']['protective_stop']} / "
                                                   f"{s['outcomes']['collision']}")  # fmt: skip
     add("timeouts / no IK goal", lambda s: f"{s['outcomes']['timeout']} / {s['outcomes']['no_plan']}")
+    if any(s["outcomes"]["aborted"] for s in summaries.values()):  # a robot backend's robot failed
+        add("aborted (robot fault)", lambda s: str(s["outcomes"]["aborted"]))
     for c in CLASSES:
         add(f"time share {c}", lambda s, c=c: f"{s['fuzzy_class_share'][c]:.3f}")
     add("path length mean (m)", lambda s: _num(s["path_length_m"]["mean"], ".3f"))

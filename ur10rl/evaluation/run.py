@@ -14,14 +14,16 @@ from typing import Any
 
 import torch
 
-from ur10rl.evaluation.config import EvalConfig
+from ur10rl.evaluation.config import Backend, EvalConfig, Preset
 from ur10rl.evaluation.controllers import ClassicalPlanner, Controller, from_module, guarded
 from ur10rl.evaluation.episodes import read_pairs, sample_pairs
 from ur10rl.evaluation.metrics import derive, summarize
 from ur10rl.evaluation.report import format_table, plot_methods, save_trajectories
-from ur10rl.evaluation.runners import BACKENDS, Outcome
+from ur10rl.evaluation.robot_runner import EpisodesAborted
+from ur10rl.evaluation.rollout import Outcome, Rollout
+from ur10rl.evaluation.runners import BACKENDS, EnvRunner
 
-__all__ = ["Subject", "evaluate", "load_subject"]
+__all__ = ["EvaluationAborted", "Subject", "evaluate", "load_subject"]
 
 SAMPLED_EPISODES = 200
 
@@ -56,10 +58,19 @@ def load_subject(cfg: EvalConfig) -> Subject:
         from ur10rl.export import load_trained_policy
 
         trained = load_trained_policy(cfg.checkpoint)
-        source = {"checkpoint": str(trained.checkpoint.resolve()), "frames": trained.frames,
-                  "iteration": trained.iteration}  # fmt: skip
-        return Subject(trained.deployed(True), trained.robot, trained.task_config(curriculum_radius=None),
-                       trained.safety, dict(trained.config.get("env", {})), source)  # fmt: skip
+        source = {
+            "checkpoint": str(trained.checkpoint.resolve()),
+            "frames": trained.frames,
+            "iteration": trained.iteration,
+        }
+        return Subject(
+            trained.deployed(True),
+            trained.robot,
+            trained.task_config(curriculum_radius=None),
+            trained.safety,
+            dict(trained.config.get("env", {})),
+            source,
+        )
     path = Path(cfg.policy)
     meta_path = path.with_name("policy.json")
     if not path.is_file():
@@ -103,6 +114,67 @@ def _controllers(
     return methods, planner
 
 
+class EvaluationAborted(RuntimeError):
+    """A robot backend could not finish; eval.json was written with what ran. ``doc`` is its content."""
+
+    def __init__(self, message: str, doc: dict[str, Any]) -> None:
+        super().__init__(message)
+        self.doc = doc
+
+
+def _pairs(cfg: EvalConfig, subject: Subject, kin64) -> tuple[torch.Tensor, torch.Tensor]:
+    """Starts (M, 6) rad and targets (M, 3) m: the preset's, the files' or sampled (float64)."""
+    if cfg.preset == Preset.paper_demo:
+        from ur10rl.robot.demo import demo_episode
+
+        start, target = demo_episode(subject.robot)
+        return torch.tensor([start], dtype=torch.float64), torch.tensor([target], dtype=torch.float64)
+    if cfg.eval.starts_file is not None:
+        starts, targets = read_pairs(kin64, cfg.eval.starts_file, cfg.eval.targets_file)
+        if cfg.episodes is not None:
+            starts, targets = starts[: cfg.episodes], targets[: cfg.episodes]
+        return starts, targets
+    sampler = EnvRunner("kinematic", subject.task, subject.robot, subject.safety, {}, cfg.seed)
+    env = sampler.make_env(cfg.episodes or SAMPLED_EPISODES)
+    try:
+        return sample_pairs(env, cfg.episodes or SAMPLED_EPISODES)
+    finally:
+        env.close()
+
+
+def _demo_report(subject: Subject, results: dict[str, tuple[Rollout, Any]]) -> dict[str, Any]:
+    """``paper_demo`` for the policy's episode (the paper's run): reachability and final TCP error."""
+    from ur10rl.robot.demo import paper_demo
+
+    if "policy" not in results:
+        return paper_demo(subject.robot)
+    rollout, d = results["policy"]
+    n = int(rollout.length[0])
+    tcp = d.tcp[0, n]
+    final = {
+        "outcome": Outcome(int(rollout.outcome[0])).name.lower(),
+        "final_tcp": tcp.tolist() if bool(torch.isfinite(tcp).all()) else None,
+        "final_distance": float(d.distance[0, n]) if bool(torch.isfinite(d.distance[0, n])) else None,
+    }
+    return paper_demo(subject.robot, final)
+
+
+def _demo_line(r: dict[str, Any]) -> str:
+    target = ", ".join(f"{v:.3f}" for v in r["target"])
+    paper = ", ".join(f"{v:.3f}" for v in r["paper_final_tcp"])
+    line = (
+        f"paper demo ({r['model']}): target [{target}] m is "
+        f"{'reachable' if r['target_reachable'] else 'NOT reachable'} (IK {r['target_ik']}); "
+    )
+    if r.get("final_distance") is not None:
+        line += f"policy: {r['outcome']}, final TCP error {r['final_distance']:.3f} m; "
+    reach = "within" if r["paper_final_tcp_reachable"] else "out of"
+    return line + (
+        f"the paper's run ended {r['paper_final_distance']:.3f} m away, at [{paper}], {reach} "
+        f"reach of a {r['model']}"
+    )
+
+
 def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
     """Run every method on the same held-out pairs; write eval.json, npz datasets and plots into ``out``.
 
@@ -110,7 +182,9 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
         The eval.json document (``methods`` maps a method to its summary; ``table`` is the printed text).
 
     Raises:
-        FileNotFoundError, ValueError (``HeldOutError`` included): bad input, before anything is written.
+        FileNotFoundError, ValueError (``HeldOutError`` included), ``ur10rl.robot.RobotError`` (a
+        controller that refuses or does not answer): before anything is written.
+        EvaluationAborted: a robot backend lost its robot mid-run, after eval.json was written.
     """
     from ur10rl.kinematics import load_kinematics
     from ur10rl.safety import FuzzySafety
@@ -119,51 +193,68 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
     cfg.validate()
     subject = load_subject(cfg)
     kin64 = load_kinematics(subject.robot, dtype=torch.float64)
-    runner = BACKENDS[str(cfg.backend)](str(cfg.backend), subject.task, subject.robot, subject.safety,
-                                        subject.env, cfg.seed)  # fmt: skip
-    if cfg.eval.starts_file is not None:
-        starts, targets = read_pairs(kin64, cfg.eval.starts_file, cfg.eval.targets_file)
-        if cfg.episodes is not None:
-            starts, targets = starts[: cfg.episodes], targets[: cfg.episodes]
-    else:
-        sampler = BACKENDS["kinematic"](
-            "kinematic", subject.task, subject.robot, subject.safety, {}, cfg.seed
-        )
-        env = sampler.make_env(cfg.episodes or SAMPLED_EPISODES)
-        try:
-            starts, targets = sample_pairs(env, cfg.episodes or SAMPLED_EPISODES)
-        finally:
-            env.close()
+    starts, targets = _pairs(cfg, subject, kin64)
     methods, planner = _controllers(cfg, subject, kin64)
     fuzzy = FuzzySafety.from_config(subject.safety.fuzzy, dtype=torch.float64)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    results, summaries, files = {}, {}, {}
-    for name, controller in methods.items():
-        rollout = runner.run(controller, starts, targets)
-        if name == "classical" and planner is not None and planner.planned is not None:
-            unplanned = ~planner.planned.cpu() & (rollout.outcome == int(Outcome.TIMEOUT))
-            rollout.outcome = torch.where(unplanned, int(Outcome.NO_PLAN), rollout.outcome)
-        derived = derive(rollout, kin64, fuzzy)
-        results[name], summaries[name] = (rollout, derived), summarize(rollout, derived)
-        if cfg.trajectories:
-            files[f"trajectories_{name}"] = save_trajectories(
-                out / f"trajectories_{name}.npz", rollout, derived
-            ).name
+    runner = BACKENDS[str(cfg.backend)].from_eval(cfg, subject, out)  # a robot connects (and is checked) here
+    results, summaries, files, details = {}, {}, {}, {}
+    aborted: dict[str, Any] | None = None
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, controller in methods.items():
+            try:
+                rollout = runner.run(controller, starts, targets, name=name)
+            except EpisodesAborted as err:
+                rollout = err.rollout
+                aborted = {
+                    "method": name,
+                    "episode": err.episode,
+                    "reason": str(err),
+                    "methods_not_run": list(methods)[list(methods).index(name) + 1 :],
+                }
+            if name == "classical" and planner is not None and planner.planned is not None:
+                unplanned = ~planner.planned_for(rollout.targets) & (rollout.outcome == int(Outcome.TIMEOUT))
+                rollout.outcome = torch.where(unplanned, int(Outcome.NO_PLAN), rollout.outcome)
+            derived = derive(rollout, kin64, fuzzy)
+            results[name], summaries[name] = (rollout, derived), summarize(rollout, derived)
+            if rollout.details is not None:
+                details[name] = rollout.details
+            if cfg.trajectories:
+                files[f"trajectories_{name}"] = save_trajectories(
+                    out / f"trajectories_{name}.npz", rollout, derived
+                ).name
+            if aborted is not None:
+                break
+    finally:
+        runner.close()
     if cfg.plots:
         thresholds = EmergencyThresholds.from_config(subject.safety.emergency)
         for path in plot_methods(out, results, cfg.plot_episodes, thresholds):
             files[path.stem] = path.name
+    notes = []
+    if cfg.backend == Backend.ursim:
+        if runner.monitor_cfg is not None and "no_safety" in methods:
+            notes.append(
+                "the safety monitor (Algorithm 4) watches every method, no_safety included: that "
+                "ablation removes the filter in front of the policy, not the monitor"
+            )
+        notes.append(
+            "TCP, distances and success come from the robot's actual_TCP_pose; the moveJ to each "
+            "start is outside the episode"
+        )
     table = format_table(summaries)
     doc = {
+        "status": "complete" if aborted is None else "aborted",
         "source": subject.source,
         "robot": subject.robot,
         "backend": str(cfg.backend),
         "episodes": int(starts.shape[0]),
         "held_out": {
+            "preset": None if cfg.preset is None else str(cfg.preset),
             "starts_file": cfg.eval.starts_file,
             "targets_file": cfg.eval.targets_file,
-            "seed": None if cfg.eval.starts_file else cfg.seed,
+            "seed": None if cfg.eval.starts_file or cfg.preset else cfg.seed,
         },
         "dt_s": subject.task.dt,
         "horizon_s": subject.task.horizon_s,
@@ -173,5 +264,21 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
         "config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str)),
         "table": table,
     }
+    if cfg.backend == Backend.ursim:
+        doc["robot_backend"] = runner.describe()
+        if runner.monitor_cfg is not None and runner.monitor_cfg.events is not None:
+            files["monitor_events"] = runner.monitor_cfg.events
+        doc["episode_results"] = details
+    if notes:
+        doc["notes"] = notes
+    if aborted is not None:
+        doc["aborted"] = aborted
+    if cfg.preset == Preset.paper_demo:
+        doc["paper_demo"] = _demo_report(subject, results)
+        doc["table"] = table = table + "\n" + _demo_line(doc["paper_demo"])
+    if notes:
+        doc["table"] = table + "".join(f"\nnote: {n}" for n in notes)
     (out / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
+    if aborted is not None:
+        raise EvaluationAborted(f"evaluation aborted: {aborted['reason']}", doc)
     return doc

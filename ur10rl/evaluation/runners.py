@@ -1,22 +1,22 @@
-"""Episode runners: where a ``Controller`` drives arms, one runner per backend.
+"""Episode runners: where a ``Controller`` drives arms, one runner per backend (``BACKENDS``).
 
-The seam for a new backend (URSim through ``ur10rl.robot``): write a class with the ``EpisodeRunner``
-shape, i.e. ``run(controller, starts, targets) -> Rollout``, and add it to ``BACKENDS`` (and the name
-to ``config.Backend``). A per-episode robot runner that takes any ``policy(q, qd, target)`` callable fits
-by running one episode per (start, target) row with B = 1 and stacking the results with
-``Rollout.stack``. Everything after the rollout (metrics, plots, the trajectory dataset) is computed
-from the recorded joint states alone, the same way for every backend.
+An ``EpisodeRunner`` is ``run(controller, starts, targets, name) -> Rollout`` plus ``close()``, built
+for ``ur10rl-eval`` by ``from_eval(cfg, subject, out)``. A new backend adds its class to ``BACKENDS``
+and its name to ``config.Backend``. Everything after the rollout (metrics, plots, the trajectory
+dataset) is computed from the recorded joint states (and a robot's own TCP readings), the same way for
+every backend.
 
-``EnvRunner`` runs the reach env in this process (kinematic tensors or one PyBullet world of M arms) with
-its own filter switched to pass-through: the controller has already filtered (or deliberately not)
-the command. Episodes end at the first of: emergency stop (from the controller's filter), collision,
-protective stop (a joint past its limit), success (within the task tolerance), the horizon.
+``EnvRunner`` (kinematic, pybullet) runs the reach env in this process (kinematic tensors or one
+PyBullet world of M arms) with its own filter switched to pass-through: the controller has already
+filtered (or deliberately not) the command. Episodes end at the first of: emergency stop (from the
+controller's filter), collision, protective stop (a joint past its limit), success (within the task
+tolerance), the horizon. ``RobotRunner`` (ursim, ``robot_runner``) runs one episode per row with
+B = 1 on a ur_rtde controller through ``ur10rl.robot.run_episode`` and joins them with
+``Rollout.stack``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-from enum import IntEnum
 from typing import Any, Protocol
 
 import torch
@@ -24,75 +24,25 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from ur10rl.evaluation.controllers import Controller
+from ur10rl.evaluation.robot_runner import RobotRunner
+from ur10rl.evaluation.rollout import Outcome, Rollout
 
-__all__ = ["BACKENDS", "EnvRunner", "EpisodeRunner", "Outcome", "Rollout"]
-
-
-class Outcome(IntEnum):
-    """How an episode ended (first that applies)."""
-
-    SUCCESS = 0
-    EMERGENCY_STOP = 1
-    PROTECTIVE_STOP = 2
-    COLLISION = 3
-    TIMEOUT = 4
-    NO_PLAN = 5  # the classical planner found no IK goal
-
-
-@dataclass
-class Rollout:
-    """M episodes, padded to the longest (T steps); row i is valid for steps < ``length[i]``.
-
-    Attributes:
-        q, qd: (M, T + 1, 6) measured joint positions (rad) and velocities (rad/s); index t is the
-            state at time t * dt, the last valid one at ``length``.
-        qd_policy, qd_cmd: (M, T, 6) rad/s, the method's command and what the robot executed.
-        response: (M, T) int64, Algorithm 5 per step; emergency_stop: (M, T) bool.
-        targets: (M, 3) m, Base frame. length: (M,) int64 steps run. outcome: (M,) int64 ``Outcome``.
-        dt: control period in s.
-    """
-
-    q: Tensor
-    qd: Tensor
-    qd_policy: Tensor
-    qd_cmd: Tensor
-    response: Tensor
-    emergency_stop: Tensor
-    targets: Tensor
-    length: Tensor
-    outcome: Tensor
-    dt: float
-
-    @staticmethod
-    def stack(parts: list[Rollout]) -> Rollout:
-        """One rollout from several (e.g. one per episode), padded with the last valid values."""
-        steps = max(int(p.q.shape[1]) for p in parts) - 1
-
-        def pad(x: Tensor, total: int) -> Tensor:
-            if x.shape[1] == total:
-                return x
-            tail = x[:, -1:].expand(x.shape[0], total - x.shape[1], *x.shape[2:])
-            return torch.cat([x, tail], 1)
-
-        out: dict[str, Any] = {"dt": parts[0].dt}
-        for f in fields(Rollout):
-            if f.name == "dt":
-                continue
-            xs = [getattr(p, f.name) for p in parts]
-            if f.name in ("q", "qd"):
-                xs = [pad(x, steps + 1) for x in xs]
-            elif f.name in ("qd_policy", "qd_cmd", "response", "emergency_stop"):
-                xs = [pad(x, steps) for x in xs]
-            out[f.name] = torch.cat(xs, 0)
-        return Rollout(**out)
+__all__ = ["BACKENDS", "EnvRunner", "EpisodeRunner", "Outcome", "RobotRunner", "Rollout"]
 
 
 class EpisodeRunner(Protocol):
-    """Runs one episode per row of starts (M, 6) rad / targets (M, 3) m with a ``Controller``."""
+    """Runs one episode per row of starts (M, 6) rad / targets (M, 3) m with a ``Controller``.
+
+    ``name`` labels the method in logs and event files; ``close`` releases the backend (idempotent).
+    A runner that cannot finish (a robot backend losing its controller) raises ``EpisodesAborted``
+    with the episodes it ran.
+    """
 
     dt: float
 
-    def run(self, controller: Controller, starts: Tensor, targets: Tensor) -> Rollout: ...
+    def run(self, controller: Controller, starts: Tensor, targets: Tensor, name: str = "") -> Rollout: ...
+
+    def close(self) -> None: ...
 
 
 class EnvRunner:
@@ -112,6 +62,14 @@ class EnvRunner:
         self.env_settings, self.seed = dict(env or {}), seed
         self.dt = float(task.dt)
 
+    @classmethod
+    def from_eval(cls, cfg, subject, out=None) -> EnvRunner:
+        """For ``ur10rl-eval``: the backend of ``cfg`` (an ``EvalConfig``) with the run's settings."""
+        return cls(str(cfg.backend), subject.task, subject.robot, subject.safety, subject.env, cfg.seed)
+
+    def close(self) -> None:
+        """Nothing to release: each ``run`` builds and closes its own env."""
+
     def make_env(self, n: int):
         """An in-process ``ReachEnv`` of n arms (the caller closes it)."""
         from ur10rl.kinematics import load_kinematics
@@ -130,7 +88,7 @@ class EnvRunner:
         return PyBulletReachEnv(*args, num_envs=n, seed=self.seed, **sim)
 
     @torch.no_grad()
-    def run(self, controller: Controller, starts: Tensor, targets: Tensor) -> Rollout:
+    def run(self, controller: Controller, starts: Tensor, targets: Tensor, name: str = "") -> Rollout:
         m = starts.shape[0]
         env = self.make_env(m)
         try:
@@ -184,4 +142,4 @@ class EnvRunner:
         )  # fmt: skip
 
 
-BACKENDS = {"kinematic": EnvRunner, "pybullet": EnvRunner}
+BACKENDS = {"kinematic": EnvRunner, "pybullet": EnvRunner, "ursim": RobotRunner}

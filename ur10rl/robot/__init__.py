@@ -25,6 +25,7 @@ _EXPORTS = {
     "BackendConfig": "config",
     "MonitorConfig": "config",
     "load_backend_config": "config",
+    "load_monitor_config": "config",
     "make_monitor": "config",
     "make_robot": "config",
     "LiveView": "console",

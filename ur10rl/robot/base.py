@@ -106,7 +106,8 @@ class Robot(Protocol):
         self, q: np.ndarray, speed: float = 1.05, acceleration: float = 1.4, timeout: float = 60.0
     ) -> bool:
         """Move to joint positions ``q`` (6,) rad (moveJ: speed rad/s, acceleration rad/s^2) and wait;
-        False if halted, the link failed or ``timeout`` s passed (the arm is stopped then)."""
+        False if halted, the link failed, the joint data is not finite, the controller program stopped
+        or ``timeout`` s passed (the arm is stopped then)."""
         ...
 
     def stop(self, deceleration: float | None = None) -> None:
@@ -162,6 +163,11 @@ class GuardedRobot:
         return self._halted
 
     @property
+    def halted_protective(self) -> bool:
+        """The latch sent a protective stop (``halt(protective=True)``: joint data that cannot be trusted)."""
+        return self._halt_level >= 2
+
+    @property
     def speed_scale(self) -> float:
         return self._scale
 
@@ -209,7 +215,11 @@ class GuardedRobot:
         deadline = _time.monotonic() + timeout
         while _time.monotonic() < deadline:
             s = self.state()
+            finite = bool(np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.qd)))
             if self._halted is not None or s.link_error is not None or s.protective_stop:
+                self.stop()
+                return False
+            if not finite or not s.program_running:  # bad data, or the program that moves the arm is gone
                 self.stop()
                 return False
             if np.max(np.abs(s.q - q)) < 1e-3 and np.max(np.abs(s.qd)) < 1e-2:

@@ -15,7 +15,15 @@ from typing import Any
 from ur10rl.paths import conf_dir
 from ur10rl.safety.config import as_config
 
-__all__ = ["BACKENDS", "BackendConfig", "MonitorConfig", "load_backend_config", "make_monitor", "make_robot"]
+__all__ = [
+    "BACKENDS",
+    "BackendConfig",
+    "MonitorConfig",
+    "load_backend_config",
+    "load_monitor_config",
+    "make_monitor",
+    "make_robot",
+]
 
 BACKENDS = ("ursim", "pybullet")
 
@@ -75,6 +83,13 @@ def load_backend_config(name: str) -> BackendConfig:
     return as_config(OmegaConf.load(conf_dir() / "backend" / f"{name}.yaml"), BackendConfig)
 
 
+def load_monitor_config() -> MonitorConfig:
+    """``conf/monitor/default.yaml``."""
+    from omegaconf import OmegaConf
+
+    return as_config(OmegaConf.load(conf_dir() / "monitor" / "default.yaml"), MonitorConfig)
+
+
 def make_robot(backend: BackendConfig | Any = "ursim", model: str | None = None, **overrides: Any):
     """Connect a backend.
 
@@ -123,16 +138,14 @@ def make_monitor(
     out_dir: str | Path | None = None,
     notify: Callable[[dict[str, Any]], None] | None = None,
     title: str | None = None,
+    thresholds: Any | None = None,
 ):
-    """A ``SafetyMonitor`` (not started) from ``conf/monitor/default.yaml`` or ``cfg``; None if disabled."""
-    from omegaconf import OmegaConf
-
+    """A ``SafetyMonitor`` (not started) from ``conf/monitor/default.yaml`` or ``cfg``; None if disabled.
+    ``thresholds``: Algorithm 5's numbers (``EmergencyThresholds``); None loads the default config."""
     from ur10rl.robot.console import LiveView
     from ur10rl.robot.monitor import SafetyMonitor
 
-    if cfg is None:
-        cfg = OmegaConf.load(conf_dir() / "monitor" / "default.yaml")
-    c = as_config(cfg, MonitorConfig)
+    c = load_monitor_config() if cfg is None else as_config(cfg, MonitorConfig)
     if not c.enabled:
         return None
     events = None
@@ -142,5 +155,10 @@ def make_monitor(
         )
     view = LiveView(title or f"{robot.model} ({type(robot).__name__})") if c.console else None
     return SafetyMonitor(
-        robot, events=events, notify=notify, velocity_warning=c.velocity_warning, console=view
+        robot,
+        thresholds=thresholds,
+        events=events,
+        notify=notify,
+        velocity_warning=c.velocity_warning,
+        console=view,
     )

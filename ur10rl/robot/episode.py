@@ -38,6 +38,7 @@ from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency
 __all__ = ["EpisodeInterrupted", "EpisodeResult", "Outcome", "StepRecord", "run_episode"]
 
 Policy = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], Any]
+PROTECTIVE_STOP_REASON = "the controller is in a protective stop"  # the reason when the controller stopped
 
 
 class Outcome(enum.StrEnum):
@@ -88,6 +89,8 @@ class EpisodeResult:
     steps: list[StepRecord] = field(default_factory=list)
     final_tcp: list[float] | None = None
     final_distance: float | None = None
+    final_q: list[float] | None = None  # the reading after the stop (None: link down or data not finite)
+    final_qd: list[float] | None = None
     monitor_events: list[dict[str, Any]] = field(default_factory=list)
     ended_at: float | None = None  # time.monotonic() when the outcome was decided
 
@@ -253,7 +256,7 @@ def run_episode(
                     end(Outcome.EMERGENCY_STOP, bad, halt=True, protective=True)
                     break
                 if s.protective_stop:
-                    end(Outcome.EMERGENCY_STOP, "the controller is in a protective stop", halt=True)
+                    end(Outcome.EMERGENCY_STOP, PROTECTIVE_STOP_REASON, halt=True)
                     break
                 if not s.program_running:
                     end(Outcome.ABORTED, "the controller program that takes commands stopped", halt=True)
@@ -319,6 +322,8 @@ def run_episode(
             if s.link_error is None and np.all(np.isfinite(s.tcp_pose)):
                 result.final_tcp = s.tcp_pose.tolist()
                 result.final_distance = float(np.linalg.norm(s.tcp_pose[:3] - goal))
+                if validate_state(s, q_min, q_max) is None:
+                    result.final_q, result.final_qd = s.q.tolist(), s.qd.tolist()
         except Exception:  # a dead link may fail to read; the outcome already says so
             pass
         if result.final_tcp is None and result.steps:

@@ -75,6 +75,9 @@ class SafetyMonitor:
         velocity_warning: Algorithm 4's v_threshold in rad/s; None uses Algorithm 5's ``qd_stop``.
         console: a live view (``console.LiveView``), or None for none.
         keep: how many recent events ``events_log`` keeps in memory.
+
+    ``context`` (a dict, settable at any time) is added to every event, e.g. the method and episode of
+    an evaluation sharing one events file.
     """
 
     def __init__(
@@ -101,6 +104,7 @@ class SafetyMonitor:
         self.console = console
         self.keep = keep
         self.events_log: list[dict[str, Any]] = []
+        self.context: dict[str, Any] = {}
         self.target: np.ndarray | None = None
         self.status = "monitoring"
         self.last: MonitorReading | None = None
@@ -257,6 +261,8 @@ class SafetyMonitor:
     def _log(self, event: MonitorReading, kind: str | None) -> None:
         if kind is not None:
             event["notify"] = kind
+        for key, value in self.context.items():
+            event.setdefault(key, value)
         self.last = event
         with self._lock:
             self.events_log.append(event)

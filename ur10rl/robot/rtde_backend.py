@@ -202,6 +202,43 @@ class RTDERobot(GuardedRobot):
                     raise RobotError(f"the arm at {self.host} did not reach {wanted[0]} within {timeout} s")
                 _time.sleep(0.05)
 
+    def unlock_protective_stop(self, timeout: float = 10.0) -> bool:
+        """Recover from a protective stop: end the control program (its speedj / servoj thread would
+        resume the last command), unlock over the dashboard (a controller refuses for 5 s after the stop,
+        so this retries), and upload ur_rtde's control script again. True once it runs again.
+
+        Only for a stop whose cause is known to be harmless (URSim, a joint at its limit): on a real arm
+        an operator inspects the cause first.
+        """
+        deadline = _time.monotonic() + timeout
+        try:
+            dashboard_query(self.host, ["stop"])
+            while True:
+                _, reply = dashboard_query(self.host, ["close safety popup", "unlock protective stop"])
+                if reply.lower().startswith("protective stop releasing"):
+                    break
+                if _time.monotonic() > deadline:
+                    log.warning("%s refused to unlock the protective stop: %s", self.host, reply)
+                    return False
+                _time.sleep(0.5)
+        except OSError as err:
+            log.warning("unlocking the protective stop on %s: %s", self.host, err)
+            return False
+        with self._lock:
+            self._mode = None  # the program that ran the last command is gone
+            try:
+                self._control.reuploadScript()
+            except RuntimeError as err:
+                log.warning("restarting the control script on %s: %s", self.host, err)
+                return False
+        while _time.monotonic() < deadline:
+            s = self.state()
+            if s.link_error is None and not s.protective_stop and s.program_running:
+                log.info("protective stop on %s unlocked, control script restarted", self.host)
+                return True
+            _time.sleep(0.02)
+        return False
+
     # -- state and watchdog -------------------------------------------------------------------------
     def state(self) -> RobotState:
         r, c = self._receive, self._control
