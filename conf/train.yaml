@@ -18,7 +18,7 @@ curriculum:
 
 seed: 0
 total_frames: 60000000
-time_budget_s: 840          # s of wall time for the PPO iterations (make train: <= 15 min in all)
+time_budget_s: 800          # s of PPO iterations; + start, held-out eval and export: make train <= 15 min
 checkpoint_every: 10        # iterations
 eval_episodes: 1000         # held-out episodes at the end, whole workspace
 eval_seed: 12345            # never used for training

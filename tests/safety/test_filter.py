@@ -271,17 +271,19 @@ def test_barrier_at_the_floor_keeps_motion_along_the_level_set(dtype):
 @given(batch=batches(values=st.floats(-5.0, 5.0)))
 def test_the_speed_governor_stops_only_where_mu_or_kappa_alone_would(filters, batch):
     # with the governor an emergency stop needs mu < mu_stop or kappa > kappa_stop (or NaN) at the
-    # predicted configuration: never speed alone; and the governed command is never faster than the plain
-    plain, governed = filters["plain"], filters["governed"]
+    # predicted configuration, never speed alone; a row changes only where the ungoverned filter stopped
+    # it for its speed (same barrier), and no row ever exceeds a limit
+    ungoverned, governed = filters["default"], filters["governed"]
     q, qd_cmd = batch
-    for f in (plain, governed):
+    for f in (ungoverned, governed):
         f.reset()
-    out_p, info_p = plain(q, qd_cmd)
+    out_u, info_u = ungoverned(q, qd_cmd)
     out_g, info_g = governed(q, qd_cmd)
     th = governed.thresholds
     by_metrics = (info_g["manipulability"] < th.mu_stop) | (info_g["condition_number"] > th.kappa_stop)
     assert bool((~info_g["emergency_stop"] | by_metrics).all())
-    assert bool((out_g.abs().amax(-1) <= out_p.abs().amax(-1) + 1e-9).all() | info_p["emergency_stop"].any())
+    same = torch.isclose(out_g, out_u, atol=1e-12).all(-1)
+    assert bool((same | info_u["emergency_stop"]).all())
     assert bool((out_g.abs() <= governed.qd_max + 1e-12).all())
 
 

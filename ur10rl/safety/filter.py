@@ -41,6 +41,12 @@ from ur10rl.safety.rules import CLASSES
 __all__ = ["SafetyFilter"]
 
 
+@torch.jit.unused
+def _tracing() -> bool:
+    """True while torch.export / dynamo traces the module (no data-dependent branches there)."""
+    return torch.compiler.is_compiling()
+
+
 class SafetyFilter(nn.Module):
     """Limits, Algorithm 5, singularity barrier and fuzzy scaling on batched joint-velocity commands.
 
@@ -205,13 +211,20 @@ class SafetyFilter(nn.Module):
             speed = qd.abs().amax(-1)
             critical = (mu_next < th.mu_critical) | (kappa_next > th.kappa_critical)
             cap = critical & (speed > th.qd_stop)
-            if bool(cap.any()):
-                rows = cap.nonzero().squeeze(-1)
-                slow = qd[rows] * ((th.qd_stop * (1.0 - 1e-6)) / speed[rows]).unsqueeze(-1)
-                qd = qd.index_copy(0, rows, slow)
-                mu_c, kappa_c, _ = self.kinematics.metrics(q[rows] + slow * self.dt)
-                mu_next = mu_next.index_copy(0, rows, mu_c)
-                kappa_next = kappa_next.index_copy(0, rows, kappa_c)
+            factor = (th.qd_stop * (1.0 - 1e-6)) / torch.clamp(speed, min=1e-12)
+            if torch.jit.is_scripting() or not _tracing():
+                if bool(cap.any()):  # metrics again for the slowed rows only
+                    rows = cap.nonzero().squeeze(-1)
+                    slow = qd[rows] * factor[rows].unsqueeze(-1)
+                    qd = qd.index_copy(0, rows, slow)
+                    mu_c, kappa_c, _ = self.kinematics.metrics(q[rows] + slow * self.dt)
+                    mu_next = mu_next.index_copy(0, rows, mu_c)
+                    kappa_next = kappa_next.index_copy(0, rows, kappa_c)
+            else:  # torch.export / ONNX: no data-dependent branch, every row recomputed
+                qd = torch.where(cap.unsqueeze(-1), qd * factor.unsqueeze(-1), qd)
+                mu_c, kappa_c, _ = self.kinematics.metrics(q + qd * self.dt)
+                mu_next = torch.where(cap, mu_c, mu_next)
+                kappa_next = torch.where(cap, kappa_c, kappa_next)
         alg5 = emergency_response(mu_next, kappa_next, qd, self.thresholds)
         stop = (alg5.response == Response.EMERGENCY_STOP.value) | ~finite
         now_latched = was_latched | stop
