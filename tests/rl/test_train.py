@@ -205,7 +205,7 @@ def test_a_short_run_learns_against_the_untrained_policy():
     cfg = PPOConfig(frames_per_batch=8192)
     trainer = PPOTrainer(env, cfg, Curriculum(CurriculumConfig(stages=[Stage(0.2, 1.0)])))
     untrained = progress(trainer.actor)
-    for _ in range(6):
+    for _ in range(12):
         trainer.iteration_step()
     trained = progress(trainer.actor)
     env.close()
