@@ -4,18 +4,10 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "export"))  # tiny_run
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batches run faster on one thread, and the machine is shared."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+from tiny_run import one_thread as _one_thread  # noqa: F401  (autouse fixture)
 
 
 @pytest.fixture(scope="session")

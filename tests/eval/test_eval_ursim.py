@@ -19,7 +19,7 @@ pytest.importorskip("rtde_control")
 sys.path.insert(0, str(Path(__file__).parents[1] / "robot"))
 
 from fakes import FakeRobot
-from standin import Addresses, StandInProcess
+from standin import Addresses, ursim_fixture
 
 METHODS = ("policy", "no_safety", "classical")
 # a watchdog generous for a loaded 2-core machine (the server-death test keeps the default), fast moves
@@ -28,19 +28,7 @@ RELAXED_CLI = [f"robot.{k}={v}" for k, v in RELAXED.items()]
 _hosts = Addresses(20, 39)
 
 
-@pytest.fixture
-def ursim(tmp_path: Path):
-    """``ursim(*flags, host=None)`` starts a stand-in with a bounded lifetime; all stop at teardown."""
-    started: list[StandInProcess] = []
-
-    def start(*args: str, host: str | None = None) -> StandInProcess:
-        server = StandInProcess(host or _hosts.take(), tmp_path, list(args)).start()
-        started.append(server)
-        return server
-
-    yield start
-    for server in started:
-        server.stop()
+ursim = ursim_fixture(_hosts)
 
 
 def _pairs(tmp: Path, n: int, model: str = "ur10") -> tuple[str, str]:

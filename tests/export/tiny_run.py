@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
@@ -16,6 +17,15 @@ from omegaconf import OmegaConf
 from ur10rl.paths import conf_dir
 
 HIDDEN = [24, 16]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Small batches run faster on one thread, and the machine is shared (autouse in both conftests)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def make_tiny_run(run: Path, seed: int = 0, overrides: tuple[str, ...] = ()) -> Path:

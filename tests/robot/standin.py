@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 LIFETIME_S = 90.0  # every server exits by itself after this, whatever happens to the test
 
 
@@ -79,3 +81,23 @@ class StandInProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait(timeout=10.0)
+
+
+def ursim_fixture(addresses: Addresses):
+    """A pytest fixture ``ursim(*flags, host=None)``: starts stand-ins (a fresh address from
+    ``addresses`` unless ``host`` is given) with bounded lifetimes, all stopped at teardown."""
+
+    @pytest.fixture
+    def ursim(tmp_path: Path):
+        started: list[StandInProcess] = []
+
+        def start(*args: str, host: str | None = None) -> StandInProcess:
+            server = StandInProcess(host or addresses.take(), tmp_path, list(args)).start()
+            started.append(server)
+            return server
+
+        yield start
+        for server in started:
+            server.stop()
+
+    return ursim

@@ -50,17 +50,19 @@ class ReachSampler:
         self.collision_free = collision_free
         self.min_tcp_height, self.min_target_distance = min_tcp_height, min_target_distance
 
-    def _first_valid(self, cand: Tensor, owner: Tensor, k: int, ok: Tensor, need: Tensor) -> Tensor:
+    def _first_valid(
+        self, cand: Tensor, tcp: Tensor, owner: Tensor, k: int, ok: Tensor, need: Tensor
+    ) -> Tensor:
         """Indices into ``cand`` of the first ``need[o]`` valid candidates of each owner o < k.
 
-        Returns (k, max need) int64, -1 where an owner has fewer. ``ok`` (M,) pre-filters. The tests
+        ``tcp`` (M, 3) is the candidates' TCP position (the caller has it already). Returns (k, max
+        need) int64, -1 where an owner has fewer. ``ok`` (M,) pre-filters. The tests
         run cheapest first on what is left (limits and TCP height from FK, then Algorithm 5 at rest,
         then self-collision only on candidates that would be taken), so a batch of many candidates
         costs a few FK passes, not a collision check each. Which candidates are taken does not
         depend on this order: always the first valid ones.
         """
         kin = self.kin
-        tcp = kin.position(cand)
         ok = ok & ((cand >= kin.q_min) & (cand <= kin.q_max)).all(-1) & (tcp[..., 2] >= self.min_tcp_height)
         idx = ok.nonzero().squeeze(-1)
         if idx.numel():
@@ -116,12 +118,12 @@ class ReachSampler:
             cand = self._to_plane(kin.q_min + u * (kin.q_max - kin.q_min), generator)
             owner = torch.zeros(m, dtype=torch.long, device=kin.device)
             need = torch.tensor([todo.numel()], device=kin.device)
-            good = self._first_valid(
-                cand, owner, 1, torch.ones(m, dtype=torch.bool, device=kin.device), need
-            )[0]
+            cand_tcp = kin.position(cand)
+            every = torch.ones(m, dtype=torch.bool, device=kin.device)
+            good = self._first_valid(cand, cand_tcp, owner, 1, every, need)[0]
             good = good[good >= 0]
             take = todo[: good.numel()]
-            q[take], tcp[take] = cand[good], kin.position(cand[good])
+            q[take], tcp[take] = cand[good], cand_tcp[good]
             todo = todo[good.numel() :]
             if todo.numel() == 0:
                 return q, tcp
@@ -184,7 +186,7 @@ class ReachSampler:
                 dist = (cand_tcp - tcp_start[todo][owner]).norm(dim=-1)
                 near = (dist >= self.min_target_distance) & (dist <= radius)
                 ones = torch.ones(k, dtype=torch.long, device=q_start.device)
-                first = self._first_valid(cand, owner, k, near, ones)[:, 0]  # any valid one will do
+                first = self._first_valid(cand, cand_tcp, owner, k, near, ones)[:, 0]  # any valid one will do
                 found = first >= 0
                 target[todo[found]] = cand_tcp[first[found]]
             todo = todo[~found]
