@@ -12,7 +12,8 @@ the dashboard if the arm is not running, ``RTDEReceiveInterface`` with an explic
 
 Watchdog: ``state()`` reports ``link_error`` when either interface's ``isConnected()`` is False or
 the controller timestamp has not advanced for ``stale_timeout_s``. Command return values are not a
-health signal (ur_rtde's ``speedJ`` can return True after the server is gone). Once the link is in
+health signal (ur_rtde's ``speedJ`` can return True after the server is gone), but a command that
+raises (ur_rtde tries to reconnect first and times out) marks the link lost too. Once the link is in
 doubt, stops are sent from a helper thread with a short join, so a dead or frozen controller cannot
 block the caller (ur_rtde waits up to minutes for a non-real-time command to be acknowledged).
 """
@@ -188,6 +189,7 @@ class RTDERobot(GuardedRobot):
         self._last_timestamp = -1.0
         self._last_change = _time.monotonic()
         self._state_lock = threading.Lock()
+        self._command_error: str | None = None  # a ur_rtde command raised: the link is gone
         log.info(
             "connected to %s: %s, %s, %s at %.0f Hz", host, model, self.generation, polyscope, 1 / self.period
         )
@@ -252,10 +254,10 @@ class RTDERobot(GuardedRobot):
             if stamp != self._last_timestamp:
                 self._last_timestamp, self._last_change = stamp, now
             age = now - self._last_change
-        error = None
-        if not connected:
+        error = self._command_error  # a command that raised outranks the checks below
+        if error is None and not connected:
             error = f"RTDE connection to {self.host} lost (isConnected() is False)"
-        elif age > self.stale_timeout_s:
+        elif error is None and age > self.stale_timeout_s:
             error = (
                 f"stale RTDE data from {self.host}: the controller timestamp has not advanced for "
                 f"{age:.3f} s "
@@ -269,15 +271,27 @@ class RTDERobot(GuardedRobot):
         return self.state().link_error is None
 
     # -- commands (lock held) -----------------------------------------------------------------------
+    def _command(self, what: str, call: Any) -> Any:
+        """A ur_rtde command. One that raises (ur_rtde's reconnect after a dead controller times out)
+        marks the link lost, latches a halt and raises ``RobotConnectionError``: the same end as the
+        watchdog's, whichever of the two notices first."""
+        try:
+            return call()
+        except RuntimeError as err:
+            self._command_error = f"RTDE connection to {self.host} lost ({what} raised: {err})"
+            self.halt(self._command_error)
+            raise RobotConnectionError(self._command_error) from err
+
     def _speed_j(self, qd: np.ndarray, acceleration: float, time: float) -> bool:
-        return bool(self._control.speedJ(qd.tolist(), acceleration, time))
+        return bool(self._command("speedJ", lambda: self._control.speedJ(qd.tolist(), acceleration, time)))
 
     def _servo_j(self, q: np.ndarray, time: float, lookahead: float, gain: float) -> bool:
-        return bool(self._control.servoJ(q.tolist(), 0.5, 0.5, time, lookahead, gain))
+        servo = self._control.servoJ
+        return bool(self._command("servoJ", lambda: servo(q.tolist(), 0.5, 0.5, time, lookahead, gain)))
 
     def _move_j(self, q: np.ndarray, speed: float, acceleration: float) -> None:
         # asynchronous, so that the lock is free while the arm moves (the monitor may have to stop it)
-        self._control.moveJ(q.tolist(), speed, acceleration, True)
+        self._command("moveJ", lambda: self._control.moveJ(q.tolist(), speed, acceleration, True))
 
     def _stop(self, deceleration: float, mode: str | None) -> None:
         c = self._control
