@@ -46,6 +46,7 @@ def filters():
         "governed": SafetyFilter(
             KIN, FuzzySafety.default(), TH, dt=DT, barrier=True, barrier_rate=RATE, speed_governor=True
         ),
+        "configured": SafetyFilter.default("ur10", dt=DT),  # conf/safety/default.yaml
     }
 
 
@@ -345,3 +346,37 @@ def test_default_builds_the_configured_filter():
     f = SafetyFilter.default("ur10", dt=0.05)
     assert f.dt == 0.05 and f.barrier and not f.use_class_scale
     assert SafetyFilter.default("ur10e").dt == load_safety_config().filter.dt
+
+
+def test_an_arm_at_the_floor_is_not_stopped_for_a_command_the_barrier_turns(filters):
+    # regression (a held-out episode of make train): mu just above the barrier's floor and a command
+    # of up to 0.97 rad/s into the singularity. Judged before the barrier, Algorithm 5 saw mu 0.0050
+    # even after the governor slowed it, and stopped the arm; judged after it, the arm slides along
+    # the floor
+    f = filters["configured"]
+    f.reset()
+    q = torch.tensor([[-3.162647008895874, -2.5985898971557617, 1.986013412475586, 3.9672138690948486,
+                       1.5188013315200806, 3.8904337882995605]])  # fmt: skip
+    action = torch.tensor([[0.14318688, 0.18355583, 0.15023568, 0.30899763, 0.10671801, 0.30885649]])
+    assert abs(float(KIN.metrics(q.double()).manipulability) - 0.0100078) < 1e-5
+    out, info = f(q, action * f.qd_max)
+    assert not bool(info["emergency_stop"])
+    assert float(out.abs().max()) > 0.1 and bool(info["barrier_active"])
+    assert float(info["manipulability"]) > 0.99 * TH.mu_critical
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    above=st.floats(0.0, 0.5),
+    cmd=arrays(np.float64, (6,), elements=st.floats(-math.pi, math.pi)),
+)
+def test_from_the_floor_no_command_reaches_mu_stop(filters, above, cmd):
+    # the default filter (barrier floor mu_critical, speed governor): from at or above the floor, the
+    # configuration Algorithm 5 judges stays above mu_stop, so no command there ends in a stop by mu
+    f = filters["configured"]
+    f.reset()
+    q = near_warning_pose(TH.mu_critical * (1.0 + above)).unsqueeze(0)
+    out, info = f(q, torch.from_numpy(cmd).unsqueeze(0))
+    assert float(info["manipulability"]) >= TH.mu_stop
+    assert not bool(info["emergency_stop"]) or float(info["condition_number"]) > TH.kappa_stop
+    assert float(KIN.metrics(q + out * DT).manipulability) >= TH.mu_stop

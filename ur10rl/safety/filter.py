@@ -7,15 +7,17 @@ joint velocity (*B, 6) (rad/s) to the velocity the robot may execute, in this or
 2. Velocity limits: the command is scaled down as a whole (direction kept) until every joint is
    within ``qd_max``; position limits one control period ``dt`` ahead: a joint whose next position
    would pass a limit is slowed to stop on it (a joint beyond it may only move back).
-3. Algorithm 5 on the predicted next configuration q + qd dt: its scale (1, 0.5, 0.1) or a stop;
-   an emergency stop latches until ``reset``. With the speed governor (ours, ``speed_governor``),
-   a command that would land in Algorithm 5's critical band faster than ``qd_stop`` is first slowed
-   to just under ``qd_stop`` (direction kept): Algorithm 5 would stop the arm for its speed alone,
-   and slowing down is what that branch asks for. Stops by mu < mu_stop or kappa > kappa_stop stay.
-4. Singularity barrier (optional): with g = d mu / dq (closed form), enforce
+3. Singularity barrier (optional): with g = d mu / dq (closed form), enforce
    g . qd >= -rate * max(mu - floor, 0) by removing the smallest part of qd along g (floor:
    ``barrier_floor``, Algorithm 5's mu_critical by default in ``conf/safety/default.yaml``). Motion
    that raises mu always passes, so an arm that starts near a singularity can leave it.
+4. Algorithm 5 on the predicted next configuration q + qd dt of the command the barrier let
+   through (judged before the barrier, an arm at the floor was stopped for a command the barrier
+   would have turned along the floor): its scale (1, 0.5, 0.1) or a stop; an emergency stop
+   latches until ``reset``. With the speed governor (ours, ``speed_governor``), a command that would
+   land in Algorithm 5's critical band faster than ``qd_stop`` is first slowed to just under
+   ``qd_stop`` (direction kept): Algorithm 5 would stop the arm for its speed alone, and slowing
+   down is what that branch asks for. Stops by mu < mu_stop or kappa > kappa_stop stay.
 5. The fuzzy class of the predicted state (hard mode) scales the command (``class_scale``; the
    fuzzy layer is evaluated only when a class scale is configured).
 
@@ -55,10 +57,10 @@ class SafetyFilter(nn.Module):
         fuzzy: the fuzzy layer, evaluated in hard mode on the predicted state.
         thresholds: Algorithm 5's numbers (``safety.emergency``).
         dt: control period in s (how far ahead position limits and Algorithm 5 look).
-        barrier: enable step 4.
+        barrier: enable step 3.
         barrier_rate: the barrier's rate in 1/s.
         barrier_floor: the manipulability the barrier keeps the arm above; None: ``mu_warning``.
-        speed_governor: slow critical-band commands to ``qd_stop`` before Algorithm 5 (step 3).
+        speed_governor: slow critical-band commands to ``qd_stop`` before Algorithm 5 (step 4).
         class_scale: velocity scale per fuzzy class (``CLASSES`` order), or None to skip step 5.
     """
 
@@ -203,7 +205,33 @@ class SafetyFilter(nn.Module):
         position_limited = (qd_box != qd).any(-1)
         qd = qd_box
 
-        # 3. Algorithm 5 on the predicted configuration
+        # 3. singularity barrier: g . qd >= b with b = -rate * max(mu - floor, 0) <= 0
+        barrier_active = torch.zeros_like(finite)
+        if self.barrier:
+            mu, grad = self.kinematics.manipulability_and_grad(q)
+            bound = -self.barrier_rate * torch.clamp(mu - self.barrier_floor, min=0.0)
+            rate = (grad * qd).sum(-1)
+            barrier_active = rate < bound
+            step = torch.where(
+                barrier_active, (bound - rate) / ((grad * grad).sum(-1) + 1e-30), torch.zeros_like(rate)
+            )
+            qd = torch.minimum(torch.maximum(qd + step.unsqueeze(-1) * grad, lo), hi)
+            # the box may have undone part of the correction: shrink toward 0 (inside both sets).
+            # Only for a real violation: after an exact projection the rate equals the bound up to
+            # rounding, and with a bound of 0 (mu at the floor) a rounding-size negative rate would
+            # give shrink = 0 and stop the whole command, motion along the level set included.
+            rate = (grad * qd).sum(-1)
+            eps = (
+                2.220446049250313e-16 if dtype == torch.float64 else 1.1920928955078125e-07
+            )  # no finfo in TS
+            tol = 64.0 * eps * torch.sqrt((grad * grad).sum(-1) * (qd * qd).sum(-1))
+            violated = rate < bound - tol
+            shrink = torch.where(
+                violated, bound / torch.where(violated, rate, -torch.ones_like(rate)), torch.ones_like(rate)
+            )
+            qd = qd * torch.clamp(shrink, 0.0, 1.0).unsqueeze(-1)
+
+        # 4. Algorithm 5 on the configuration the (barrier-corrected) command leads to
         q_next = q + qd * self.dt
         mu_next, kappa_next, _ = self.kinematics.metrics(q_next)
         if self.speed_governor:
@@ -229,32 +257,6 @@ class SafetyFilter(nn.Module):
         stop = (alg5.response == Response.EMERGENCY_STOP.value) | ~finite
         now_latched = was_latched | stop
         qd = qd * alg5.scale.to(dtype).unsqueeze(-1)
-
-        # 4. singularity barrier: g . qd >= b with b = -rate * max(mu - floor, 0) <= 0
-        barrier_active = torch.zeros_like(finite)
-        if self.barrier:
-            mu, grad = self.kinematics.manipulability_and_grad(q)
-            bound = -self.barrier_rate * torch.clamp(mu - self.barrier_floor, min=0.0)
-            rate = (grad * qd).sum(-1)
-            barrier_active = rate < bound
-            step = torch.where(
-                barrier_active, (bound - rate) / ((grad * grad).sum(-1) + 1e-30), torch.zeros_like(rate)
-            )
-            qd = torch.minimum(torch.maximum(qd + step.unsqueeze(-1) * grad, lo), hi)
-            # the box may have undone part of the correction: shrink toward 0 (inside both sets).
-            # Only for a real violation: after an exact projection the rate equals the bound up to
-            # rounding, and with a bound of 0 (mu at the floor) a rounding-size negative rate would
-            # give shrink = 0 and stop the whole command, motion along the level set included.
-            rate = (grad * qd).sum(-1)
-            eps = (
-                2.220446049250313e-16 if dtype == torch.float64 else 1.1920928955078125e-07
-            )  # no finfo in TS
-            tol = 64.0 * eps * torch.sqrt((grad * grad).sum(-1) * (qd * qd).sum(-1))
-            violated = rate < bound - tol
-            shrink = torch.where(
-                violated, bound / torch.where(violated, rate, -torch.ones_like(rate)), torch.ones_like(rate)
-            )
-            qd = qd * torch.clamp(shrink, 0.0, 1.0).unsqueeze(-1)
 
         # 5. fuzzy class of the predicted state (evaluated only when it scales the command)
         fuzzy_info: dict[str, Tensor] = {}
