@@ -7,6 +7,7 @@ import torch
 
 from ur10rl.envs.sampling import ReachSampler
 from ur10rl.kinematics import load_kinematics
+from ur10rl.kinematics.cells import SingularityCells
 
 
 def normal(m):
@@ -85,3 +86,44 @@ def test_pairs_redraw_a_start_that_has_no_target(sampler, monkeypatch):
     assert not torch.equal(q[0], calls[0][0])
     d = (target - sampler.kin.forward(q)[:, :3, 3]).norm(dim=-1)
     assert bool(((d >= 0.05) & (d <= 0.1)).all())
+
+
+@pytest.fixture
+def cell_sampler():
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    return ReachSampler(kin, normal, 0.05, 0.05, cells=SingularityCells(kin.model))
+
+
+@pytest.mark.parametrize("radius", [0.15, None])
+def test_target_configurations_lie_in_the_start_cell(cell_sampler, radius):
+    s, g = cell_sampler, torch.Generator().manual_seed(6)
+    q, tcp = s.configurations(400, g)
+    q_t, target, found = s.target_configurations(q, tcp, radius, g)
+    assert bool(found.all())
+    assert bool(s.cells.same(q, q_t).all())
+    assert torch.allclose(target, s.kin.position(q_t))
+    assert bool(normal(s.kin.metrics(q_t)).all())
+    assert bool(((q_t >= s.kin.q_min) & (q_t <= s.kin.q_max)).all() & (target[:, 2] >= 0.05).all())
+    d = (target - tcp).norm(dim=-1)
+    assert bool((d >= 0.05).all()) and (radius is None or bool((d <= radius).all()))
+
+
+def test_whole_workspace_targets_cover_the_start_cell(cell_sampler):
+    # one start, many targets: q3 and q5 fill their half-turns, q1, q4, q6 their limits
+    s, g = cell_sampler, torch.Generator().manual_seed(7)
+    q, tcp = s.configurations(1, g)
+    q_t, _, found = s.target_configurations(q.repeat(600, 1), tcp.repeat(600, 1), None, g)
+    assert bool(found.all())
+    span = q_t.max(0).values - q_t.min(0).values
+    assert bool((span[[0, 3, 5]] > 0.8 * (s.kin.q_max - s.kin.q_min)[[0, 3, 5]]).all())
+    assert bool((span[[2, 4]] > 0.6 * torch.pi).all())
+
+
+def test_without_cells_some_targets_lie_in_another_cell(sampler):
+    # why the envs pass cells: without them most target configurations belong to another cell, and
+    # some of their TCPs no configuration of the start's cell reaches (4.5 % of the first held-out
+    # set): no motion gets there without an Algorithm 5 stop (ur10rl/kinematics/cells.py)
+    g = torch.Generator().manual_seed(8)
+    q, tcp = sampler.configurations(300, g)
+    q_t, _, _ = sampler.target_configurations(q, tcp, None, g)
+    assert float((~SingularityCells(sampler.kin.model).same(q, q_t)).float().mean()) > 0.5

@@ -4,7 +4,10 @@ Starts are uniform within the joint limits, kept only where Algorithm 5 says NOR
 at z >= ``min_tcp_height`` and (with a checker) the arm is free of self-collision. Targets are the
 TCP of another such configuration, at least ``min_target_distance`` from the start TCP and, with a
 curriculum radius r, within r of it (found by perturbing the start in joint space, so small radii
-cost no more than large ones). With
+cost no more than large ones). With a ``cells`` map (the default of the envs), the target
+configuration also lies in the start's singularity-free cell (``ur10rl.kinematics.cells``): a target
+only reachable through a singularity would end every safe episode in an Algorithm 5 stop or a
+timeout. With
 ``plane="xz"`` both are turned about the base axis so their TCP lies at y = 0 (the paper's setting;
 turning q1 changes no singularity metric).
 """
@@ -17,11 +20,14 @@ import torch
 from torch import Tensor
 
 from ur10rl.kinematics import Kinematics, Metrics
+from ur10rl.kinematics.cells import SingularityCells
 
 __all__ = ["ReachSampler"]
 
 _MAX_ROUNDS = 200
 _TRIES = 16  # joint-space candidates per start and round when a curriculum radius is set
+_CELL_TRIES = 16  # candidates per start and round drawn inside its cell (whole workspace)
+_SHOULDER_MARGIN = 0.6  # rad beyond a quarter turn on each side of a shoulder band's centre
 
 
 class ReachSampler:
@@ -33,6 +39,8 @@ class ReachSampler:
         min_tcp_height, min_target_distance: m.
         plane: None or "xz".
         collision_free: q (N, 6) -> (N,) bool, True where the arm does not touch itself; None: no check.
+        cells: singularity-free cells of the arm; target configurations are drawn from the start's
+            cell. None: from anywhere in the joint limits (targets a safe motion may not reach).
     """
 
     def __init__(
@@ -43,11 +51,12 @@ class ReachSampler:
         min_target_distance: float,
         plane: str | None = None,
         collision_free: Callable[[Tensor], Tensor] | None = None,
+        cells: SingularityCells | None = None,
     ) -> None:
         if plane not in (None, "xz"):
             raise ValueError(f"plane must be None or 'xz', got {plane!r}")
         self.kin, self.is_normal, self.plane = kin, is_normal, plane
-        self.collision_free = collision_free
+        self.collision_free, self.cells = collision_free, cells
         self.min_tcp_height, self.min_target_distance = min_tcp_height, min_target_distance
 
     def _first_valid(
@@ -106,6 +115,25 @@ class ReachSampler:
         q1 = torch.remainder(q[..., 0] - azimuth + side + torch.pi, 2 * torch.pi) - torch.pi
         return torch.cat([q1.unsqueeze(-1), q[..., 1:]], -1)
 
+    def _in_cells(self, cell: Tensor, generator: torch.Generator) -> Tensor:
+        """One configuration (M, 6) per cell index (M, 3), uniform over the cell near its centre.
+
+        q3 and q5 are uniform over their half-turns (within the limits), q2 uniform over a window
+        of pi + 2 x ``_SHOULDER_MARGIN`` about the shoulder band's centre for that q3 (wide enough
+        for the band of every configuration Algorithm 5 calls NORMAL), q1, q4, q6 over their
+        limits. A draw outside its cell or the limits is the caller's to reject.
+        """
+        kin, m = self.kin, cell.shape[0]
+        u = torch.rand(m, 6, generator=generator, dtype=kin.dtype, device=kin.device)
+        q = kin.q_min + u * (kin.q_max - kin.q_min)
+        for col, half_turn in ((2, cell[:, 0]), (4, cell[:, 1])):
+            lo = torch.clamp(half_turn.to(kin.dtype) * torch.pi, min=kin.q_min[col])
+            hi = torch.clamp((half_turn + 1).to(kin.dtype) * torch.pi, max=kin.q_max[col])
+            q[:, col] = lo + u[:, col] * (hi - lo)
+        width = torch.pi + 2 * _SHOULDER_MARGIN
+        q[:, 1] = self.cells.shoulder_centre(q[:, 2], cell[:, 2]) + (u[:, 1] - 0.5) * width
+        return q
+
     def configurations(self, n: int, generator: torch.Generator) -> tuple[Tensor, Tensor]:
         """n valid configurations (n, 6) and their TCP positions (n, 3)."""
         kin = self.kin
@@ -157,45 +185,62 @@ class ReachSampler:
         With ``strict=False`` returns (target, found (n,) bool) instead of raising for starts that
         got no target in ``rounds`` rounds (a start boxed in by singular or colliding neighbours).
         """
-        n = q_start.shape[0]
+        _, target, found = self.target_configurations(q_start, tcp_start, radius, generator, rounds)
+        if strict and not bool(found.all()):
+            missing = int((~found).sum())
+            raise RuntimeError(f"could not sample targets within {radius} m for {missing} starts")
+        return target if strict else (target, found)
+
+    def target_configurations(
+        self, q_start: Tensor, tcp_start: Tensor, radius: float | None, generator: torch.Generator,
+        rounds: int = _MAX_ROUNDS,
+    ) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
+        """(target configuration (n, 6), its TCP (n, 3), found (n,) bool), one per start.
+
+        With ``cells`` set, the configuration lies in its start's cell; with ``radius``, its TCP
+        within ``radius`` of the start's. Rows not found in ``rounds`` rounds hold garbage.
+        """
+        n, dev = q_start.shape[0], q_start.device
         if radius is not None and radius <= self.min_target_distance:
             raise ValueError(
                 f"curriculum radius {radius} m must exceed min_target_distance {self.min_target_distance} m"
             )
-        target = torch.empty_like(tcp_start)
-        todo = torch.arange(n, device=q_start.device)
+        q_target, target = torch.empty_like(q_start), torch.empty_like(tcp_start)
+        todo = torch.arange(n, device=dev)
         for _ in range(rounds):
             k = todo.numel()
-            if radius is None:
+            if radius is None and self.cells is None:  # any valid configuration
                 cand, cand_tcp = self.configurations(k, generator)
-                dist = (cand_tcp - tcp_start[todo]).norm(dim=-1)
-                found = dist >= self.min_target_distance
-                target[todo[found]] = cand_tcp[found]
-            else:
-                # _TRIES candidates per start; joint steps of up to ~radius rad move the TCP by ~radius m
-                owner = torch.arange(k, device=q_start.device).repeat_interleave(_TRIES)
+                found = (cand_tcp - tcp_start[todo]).norm(dim=-1) >= self.min_target_distance
+                q_target[todo[found]], target[todo[found]] = cand[found], cand_tcp[found]
+                todo = todo[~found]
+                if todo.numel() == 0:
+                    break
+                continue
+            if radius is None:  # anywhere in the start's cell
+                owner = torch.arange(k, device=dev).repeat_interleave(_CELL_TRIES)
+                cell = self.cells.index(q_start[todo])[owner]
+                cand = self._to_plane(self._in_cells(cell, generator), generator)
+            else:  # _TRIES joint steps of up to ~radius rad: they move the TCP by ~radius m
+                owner = torch.arange(k, device=dev).repeat_interleave(_TRIES)
                 shape = (k * _TRIES, 6)
-                step = (
-                    torch.rand(shape, generator=generator, dtype=q_start.dtype, device=q_start.device) * 2 - 1
-                )
-                scale = torch.rand(
-                    shape[0], 1, generator=generator, dtype=q_start.dtype, device=q_start.device
-                )
+                step = torch.rand(shape, generator=generator, dtype=q_start.dtype, device=dev) * 2 - 1
+                scale = torch.rand(shape[0], 1, generator=generator, dtype=q_start.dtype, device=dev)
                 cand = self._to_plane(q_start[todo][owner] + step * scale * radius, generator)
-                cand_tcp = self.kin.position(cand)
-                dist = (cand_tcp - tcp_start[todo][owner]).norm(dim=-1)
-                near = (dist >= self.min_target_distance) & (dist <= radius)
-                ones = torch.ones(k, dtype=torch.long, device=q_start.device)
-                first = self._first_valid(cand, cand_tcp, owner, k, near, ones)[:, 0]  # any valid one will do
-                found = first >= 0
-                target[todo[found]] = cand_tcp[first[found]]
+            cand_tcp = self.kin.position(cand)
+            dist = (cand_tcp - tcp_start[todo][owner]).norm(dim=-1)
+            near = dist >= self.min_target_distance
+            if radius is not None:
+                near &= dist <= radius
+            if self.cells is not None:
+                near &= self.cells.same(cand, q_start[todo][owner])
+            ones = torch.ones(k, dtype=torch.long, device=dev)
+            first = self._first_valid(cand, cand_tcp, owner, k, near, ones)[:, 0]  # any valid one will do
+            found = first >= 0
+            q_target[todo[found]], target[todo[found]] = cand[first[found]], cand_tcp[first[found]]
             todo = todo[~found]
             if todo.numel() == 0:
                 break
-        if strict and todo.numel():
-            raise RuntimeError(f"could not sample targets within {radius} m for {todo.numel()} starts")
-        if strict:
-            return target
-        missing = torch.zeros(n, dtype=torch.bool, device=q_start.device)
-        missing[todo] = True
-        return target, ~missing
+        found = torch.ones(n, dtype=torch.bool, device=dev)
+        found[todo] = False
+        return q_target, target, found

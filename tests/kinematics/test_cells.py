@@ -1,0 +1,78 @@
+"""Singularity-free cells: an index that only changes where det J passes through zero."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ur10rl.kinematics import load_kinematics
+from ur10rl.kinematics.cells import SingularityCells
+
+
+@pytest.fixture(scope="module", params=["ur10", "ur10e"])
+def arm(request):
+    kin = load_kinematics(request.param, dtype=torch.float64)
+    return kin, SingularityCells(kin.model)
+
+
+def _uniform(kin, n, seed):
+    g = torch.Generator().manual_seed(seed)
+    return kin.q_min + torch.rand(n, 6, generator=g, dtype=kin.dtype) * (kin.q_max - kin.q_min)
+
+
+def test_det_j_factors_into_the_cell_quantities(arm):
+    kin, cells = arm
+    q = _uniform(kin, 2000, 0)
+    a2, a3 = kin.model.a[1], kin.model.a[2]
+    det = a2 * a3 * torch.sin(q[:, 2]) * torch.sin(q[:, 4]) * cells.shoulder_factor(q)
+    assert torch.allclose(det.abs(), kin.metrics(q).manipulability, atol=1e-9)
+
+
+def test_the_index_changes_only_where_a_factor_of_det_j_crosses_zero(arm):
+    # small random steps everywhere in the limits: wherever the cell index differs across a step,
+    # s3, s5 or g changed sign on it (with the elbow nearly folded the shoulder term's amplitude is
+    # below d5 and the band count is not defined: there mu stays under Algorithm 5's mu_warning)
+    kin, cells = arm
+    a = _uniform(kin, 200_000, 1)
+    b = a + (torch.rand(a.shape, generator=torch.Generator().manual_seed(2), dtype=a.dtype) - 0.5) * 0.05
+    changed = ~cells.same(a, b)
+    crossed = (
+        (torch.floor(a[:, 2] / math.pi) != torch.floor(b[:, 2] / math.pi))
+        | (torch.floor(a[:, 4] / math.pi) != torch.floor(b[:, 4] / math.pi))
+        | (cells.shoulder_factor(a) * cells.shoulder_factor(b) <= 0)
+    )
+    a2, a3 = kin.model.a[1], kin.model.a[2]
+    amplitude = torch.hypot(a2 + a3 * torch.cos(a[:, 2]), a3 * torch.sin(a[:, 2]))
+    defined = amplitude > kin.model.d[4]
+    assert int(changed.sum()) > 1000  # the steps do cross cells
+    assert bool((crossed | ~changed | ~defined).all())
+    assert kin.metrics(a[~defined]).manipulability.max() < 0.05
+
+
+@settings(max_examples=50, deadline=None)
+@given(turn=st.floats(-2 * math.pi, 2 * math.pi), wrist3=st.floats(-2 * math.pi, 2 * math.pi))
+def test_base_and_wrist_3_never_change_the_cell(turn, wrist3):
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    cells = SingularityCells(kin.model)
+    q = _uniform(kin, 500, 3)
+    moved = q.clone()
+    moved[:, 0], moved[:, 5] = turn, wrist3
+    assert bool(cells.same(q, moved).all())
+
+
+def test_a_full_turn_of_the_shoulder_crosses_two_bands(arm):
+    # g vanishes twice per turn of q2: the band index moves by two, its parity is the sign of g
+    kin, cells = arm
+    q = torch.tensor([[0.3, 0.0, 1.2, -0.7, 1.4, 0.0]], dtype=kin.dtype).repeat(721, 1)
+    q[:, 1] = torch.linspace(-math.pi, math.pi, 721, dtype=kin.dtype)
+    j = cells.index(q)[:, 2]
+    assert int(j[-1] - j[0]) == 2
+    assert bool(((j % 2 == 1) == (cells.shoulder_factor(q) > 0)).all())
+    centre = cells.shoulder_centre(q[:, 2], j)
+    at_centre = q.clone()
+    at_centre[:, 1] = centre
+    assert torch.equal(cells.index(at_centre), cells.index(q))
