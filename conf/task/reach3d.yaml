@@ -10,11 +10,18 @@ min_target_distance: 0.05 # m, targets at least this far from the start TCP
 min_tcp_height: 0.05      # m, start and target TCP at z >= this
 curriculum_radius: null   # m, targets within this distance of the start TCP; null = whole workspace
 collision_free_samples: true  # no start or target configuration in self-collision (URDF geometry, PyBullet)
+# The target configuration lies in the start's singularity-free cell (ur10rl/kinematics/cells.py):
+# reaching a target of another cell crosses det J = 0, where Algorithm 5 stops the arm. false: the
+# first sampler (4.5 % of its whole-workspace pairs were of that kind).
+targets_in_start_cell: true
+# Distance the distance and progress terms shape with: path (along the way the base can turn
+# without passing its limit, ours) or euclidean (the paper). Success is always the straight distance.
+shaping_distance: path
 # Termination must never pay: an episode that stops (emergency/protective stop, collision) ends its
 # per-step costs, so the stop penalty exceeds what the costs can add up to (distance + singularity
 # + limit <= ~0.35 per step, discounted by gamma = 0.99: <= ~35 in the limit, ~10 typically).
 weights:
-  distance: 0.1           # R_distance = -w * ||target - tcp|| (per step)
+  distance: 0.1           # R_distance = -w * distance(tcp, target) (per step, shaping_distance)
   success: 10.0           # R_success  = w on the step the target is reached
   progress: 10.0          # R_progress = w * (previous distance - distance), potential-based
   singularity: 0.1        # P_singularity = w * (1 - soft fuzzy safety score)

@@ -116,3 +116,20 @@ def test_bad_overrides_name_the_key():
         make_env("kinematic", num_envz=3)
     with pytest.raises(ValueError, match="unknown env"):
         make_env("mujoco")
+
+
+def test_shaping_distance_is_checked_and_success_stays_straight():
+    with pytest.raises(Exception, match="shaping_distance"):
+        make_env("kinematic", num_envs=2, task_overrides={"shaping_distance": "manhattan"})
+    # both shapings see the same episode; only the distance and progress terms differ
+    envs = [
+        make_env("kinematic", num_envs=64, seed=5, task_overrides={"shaping_distance": s})
+        for s in ("euclidean", "path")
+    ]
+    action = torch.linspace(-0.5, 0.5, 6).expand(64, 6)
+    tds = [env.rollout(5, lambda td: td.set("action", action), break_when_any_done=False) for env in envs]
+    straight, path = (td["next", "info"] for td in tds)
+    assert torch.equal(straight["distance"], path["distance"])
+    assert torch.allclose(straight["r_distance"], -straight["distance"])
+    assert bool((-path["r_distance"] >= straight["distance"] - 1e-6).all())
+    assert bool((-path["r_distance"] > straight["distance"] + 1e-3).any())

@@ -23,10 +23,11 @@ from torchrl.envs import EnvBase
 
 from ur10rl.envs import rewards
 from ur10rl.envs.collision import SelfCollisionChecker
-from ur10rl.envs.config import TaskConfig
-from ur10rl.envs.observations import OBSERVATION_SIZE, build_observation
+from ur10rl.envs.config import ShapingDistance, TaskConfig
+from ur10rl.envs.observations import OBSERVATION_SIZE, build_observation, limited_base_turn
 from ur10rl.envs.sampling import ReachSampler
 from ur10rl.kinematics import Kinematics, Metrics
+from ur10rl.kinematics.cells import SingularityCells
 from ur10rl.safety import FuzzySafety, Response, SafetyFilter, emergency_response, shaping
 
 __all__ = ["ReachEnv"]
@@ -80,6 +81,7 @@ class ReachEnv(EnvBase):
             task.min_target_distance,
             plane,
             self.collision_checker,
+            SingularityCells(kin.model) if task.targets_in_start_cell else None,
         )
         self.curriculum_radius = task.curriculum_radius
         self.filter_actions = True  # set_safety_filter(False): commands pass unfiltered (evaluation)
@@ -91,6 +93,7 @@ class ReachEnv(EnvBase):
         self.qd = torch.zeros_like(self.q)
         self.target = torch.zeros(n, 3, dtype=kin.dtype, device=self.device)
         self.distance = torch.zeros(n, dtype=kin.dtype, device=self.device)
+        self.shaping_distance = torch.zeros_like(self.distance)
         self.steps = torch.zeros(n, dtype=torch.long, device=self.device)
         self.episode_return = torch.zeros(n, dtype=torch.float32, device=self.device)
         self._make_specs(n, dtype)
@@ -185,6 +188,7 @@ class ReachEnv(EnvBase):
         state = self.kin.evaluate(self.q)
         tcp = state.pose[..., :3, 3]
         self.distance = (self.target - tcp).norm(dim=-1)
+        self.shaping_distance = self._shaping_distance(self.q, tcp, self.distance)
         fuzzy = self.fuzzy(*state.metrics[:2], self.qd.abs().mean(-1), hard=False)
         zeros = torch.zeros(n, dtype=torch.bool, device=self.device)
         info = self._info(state.metrics, fuzzy, zeros, zeros, zeros, zeros, None)
@@ -194,6 +198,13 @@ class ReachEnv(EnvBase):
              "truncated": zeros[:, None]},
             batch_size=self.batch_size, device=self.device,
         )  # fmt: skip
+
+    def _shaping_distance(self, q: Tensor, tcp: Tensor, distance: Tensor) -> Tensor:
+        """The distance the reward shapes with (``task.shaping_distance``), m, (N,)."""
+        if self.task.shaping_distance == ShapingDistance.euclidean:
+            return distance
+        turn = limited_base_turn(q[..., 0], tcp, self.target, self.kin.q_max[0])
+        return rewards.tcp_path_distance(tcp, self.target, turn)
 
     def _observation(self, q: Tensor, qd: Tensor, tcp: Tensor, m: Metrics, score: Tensor) -> Tensor:
         return build_observation(
@@ -214,7 +225,8 @@ class ReachEnv(EnvBase):
         self.steps = self.steps + 1
         state = self.kin.evaluate(q)
         tcp = state.pose[..., :3, 3]
-        previous, self.distance = self.distance, (self.target - tcp).norm(dim=-1)
+        self.distance = (self.target - tcp).norm(dim=-1)
+        previous, self.shaping_distance = self.shaping_distance, self._shaping_distance(q, tcp, self.distance)
         fuzzy = self.fuzzy(*state.metrics[:2], qd.abs().mean(-1), hard=False)
         emergency = filt["emergency_stop"].to(torch.bool)
         protective = ((q < self.kin.q_min) | (q > self.kin.q_max)).any(-1)
@@ -224,9 +236,9 @@ class ReachEnv(EnvBase):
         truncated = (self.steps >= self.task.horizon_steps) & ~terminated
         w = self.task.weights
         terms = {
-            "r_distance": rewards.tcp_distance_l2(self.distance),
+            "r_distance": rewards.tcp_distance_l2(self.shaping_distance),
             "r_success": rewards.reach_success_bonus(success),
-            "r_progress": rewards.tcp_progress_delta(previous, self.distance),
+            "r_progress": rewards.tcp_progress_delta(previous, self.shaping_distance),
             "p_singularity": shaping.singularity_fuzzy_penalty(fuzzy.score),
             "p_velocity": shaping.joint_vel_l2(qd_cmd, self.kin.qd_max),
             "p_limit": rewards.joint_limit_push(filt["position_limited"].to(torch.bool)),

@@ -9,13 +9,20 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-__all__ = ["EnvConfig", "Plane", "RewardWeights", "TaskConfig"]
+__all__ = ["EnvConfig", "Plane", "RewardWeights", "ShapingDistance", "TaskConfig"]
 
 
 class Plane(StrEnum):
     """Where start and target TCPs may lie."""
 
     xz = "xz"
+
+
+class ShapingDistance(StrEnum):
+    """The TCP-to-target distance the reward's distance and progress terms use (``rewards.py``)."""
+
+    euclidean = "euclidean"  # straight, the paper's eq. (4)
+    path = "path"  # along the way the base can turn without passing its limit (ours)
 
 
 @dataclass
@@ -44,6 +51,8 @@ class TaskConfig:
     min_tcp_height: float = 0.05
     curriculum_radius: float | None = None
     collision_free_samples: bool = True
+    targets_in_start_cell: bool = True
+    shaping_distance: ShapingDistance = ShapingDistance.path
     weights: RewardWeights = field(default_factory=RewardWeights)
 
     @property

@@ -34,7 +34,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "build_observation"]
+__all__ = ["OBSERVATION_LAYOUT", "OBSERVATION_SIZE", "build_observation", "limited_base_turn"]
 
 OBSERVATION_LAYOUT = (
     ("q_frac", 6), ("sin_q", 6), ("cos_q", 6), ("qd_frac", 6), ("target", 3), ("tcp", 3),
@@ -43,6 +43,18 @@ OBSERVATION_LAYOUT = (
     ("log_mu", 1), ("log_kappa", 1), ("sigma_min", 1), ("fuzzy_score", 1),
 )  # fmt: skip
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_LAYOUT)
+
+
+def limited_base_turn(q1: Tensor, tcp: Tensor, target: Tensor, q1_max: Tensor) -> Tensor:
+    """The base turn (rad) that brings the TCP's azimuth to the target's without passing the base's
+    limit (+-q1_max, symmetric): the short way round, or the long way (-+ 2 pi) where the short way
+    would end beyond the limit. (...,) from q1 (...,) rad, tcp and target (..., 3) m Base frame."""
+    turn = torch.atan2(target[..., 1], target[..., 0]) - torch.atan2(tcp[..., 1], tcp[..., 0])
+    short = torch.remainder(turn + torch.pi, 2 * torch.pi) - torch.pi  # (-pi, pi]
+    goal = q1 + short
+    return torch.where(
+        goal > q1_max, short - 2 * torch.pi, torch.where(goal < -q1_max, short + 2 * torch.pi, short)
+    )
 
 
 def build_observation(
@@ -61,12 +73,7 @@ def build_observation(
     to_target = target - tcp
     distance = torch.linalg.vector_norm(to_target, dim=-1, keepdim=True)
     turn = torch.atan2(target[..., 1], target[..., 0]) - torch.atan2(tcp[..., 1], tcp[..., 0])
-    short = torch.remainder(turn + torch.pi, 2 * torch.pi) - torch.pi  # (-pi, pi]
-    goal = q[..., 0] + short
-    lim = q_max[0]
-    base_turn = torch.where(
-        goal > lim, short - 2 * torch.pi, torch.where(goal < -lim, short + 2 * torch.pi, short)
-    )
+    base_turn = limited_base_turn(q[..., 0], tcp, target, q_max[0])
     scalars = torch.stack(
         [
             torch.log10(distance.squeeze(-1) + 1e-3) / 3.0,
