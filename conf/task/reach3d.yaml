@@ -19,7 +19,9 @@ targets_in_start_cell: true
 shaping_distance: path
 # Termination must never pay: an episode that stops (emergency/protective stop, collision) ends its
 # per-step costs, so the stop penalty exceeds what the costs can add up to (distance + singularity
-# + limit <= ~0.35 per step, discounted by gamma = 0.99: <= ~35 in the limit, ~10 typically).
+# + limit <= ~0.35 per step at a straight distance of 1.5 m, discounted by gamma = 0.99: ~10
+# typically; the path distance is longer: over 10 s the costs of an arm that never moves pass
+# the stop penalty only from 3.7 m on, 2.5 % of the held-out starts, docs/training.md).
 weights:
   distance: 0.1           # R_distance = -w * distance(tcp, target) (per step, shaping_distance)
   success: 10.0           # R_success  = w on the step the target is reached

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -127,3 +129,20 @@ def test_without_cells_some_targets_lie_in_another_cell(sampler):
     q, tcp = sampler.configurations(300, g)
     q_t, _, _ = sampler.target_configurations(q, tcp, None, g)
     assert float((~SingularityCells(sampler.kin.model).same(q, q_t)).float().mean()) > 0.5
+
+
+@pytest.mark.parametrize("robot", ["ur10", "ur10e"])
+def test_the_folded_elbow_where_cells_could_join_always_collides(robot):
+    # ur10rl/kinematics/cells.py: the shoulder band count is only undefined with the elbow folded
+    # past cos q3 = (d5^2 - a2^2 - a3^2) / (2 a2 a3) (~170 deg); the arm touches itself there
+    from ur10rl.envs.collision import SelfCollisionChecker
+
+    kin = load_kinematics(robot, dtype=torch.float64)
+    (a2, a3), d5 = kin.model.a[1:3], kin.model.d[4]
+    fold = math.acos((d5**2 - a2**2 - a3**2) / (2 * a2 * a3))
+    g = torch.Generator().manual_seed(9)
+    q = kin.q_min + torch.rand(400, 6, generator=g, dtype=kin.dtype) * (kin.q_max - kin.q_min)
+    q[:, 2] = torch.where(q[:, 2] > 0, 1.0, -1.0) * (
+        fold + torch.rand(400, generator=g, dtype=kin.dtype) * (math.pi - fold)
+    )
+    assert not bool(SelfCollisionChecker(kin.model.urdf, kin.model.joints)(q).any())

@@ -10,16 +10,16 @@ never stops therefore keeps every factor away from zero, and so keeps
   a2 c2 + a3 c23 = -R cos(q2 + psi(q3)), R > 0 and psi in (-pi/2, pi/2) continuous in q3, the band
   of g < 0 is centred at theta = q2 + psi = 2k pi and the band of g > 0 at (2k + 1) pi; the index
   ``j`` counts these half-turns, so its parity is the sign of g. Where R > d5, j changes only
-  where g crosses zero. R <= d5 only with the elbow nearly folded, where mu < 2 d5 |a2 a3| s3
-  (0.015 for the UR10, 0.016 for the UR10e: inside Algorithm 5's WARNING band, never a start or a
-  target); cells may join there, which makes the cells finer than the truth, never coarser.
+  where g crosses zero. R <= d5 only with the elbow folded past ~170 degrees (169.6 for the UR10,
+  170.5 for the UR10e), where mu < 2 d5 |a2 a3| s3 (0.015, 0.016: never a start or a target) and
+  the arm's collision geometry (URDF) always touches itself. Cells could join only there.
 
 These three integers are the configuration's *cell*; the base (q1) and wrist 3 (q6) do not enter
 det J, and wrist 1 (q4) only through g. Configurations in different cells are joined by no motion
-that Algorithm 5 lets run, so a reach target is only fair if some configuration of the start's cell
-reaches it (``ur10rl.envs.sampling`` draws target configurations from the start's cell). The
-converse (a cell is connected within mu >= mu_critical and the joint limits) is not proven here;
-the reach tests measure it.
+that Algorithm 5 lets run without a self-collision, so a reach target is only fair if some
+configuration of the start's cell reaches it (``ur10rl.envs.sampling`` draws target configurations
+from the start's cell). The converse (a cell is connected within mu >= mu_critical and the joint
+limits) is not proven here; the held-out evaluation measures it.
 """
 
 from __future__ import annotations
