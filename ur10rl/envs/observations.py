@@ -72,8 +72,7 @@ def build_observation(
     """(N, OBSERVATION_SIZE) float32 from the arm state (rad, rad/s), the task (m) and the limits."""
     to_target = target - tcp
     distance = torch.linalg.vector_norm(to_target, dim=-1, keepdim=True)
-    turn = torch.atan2(target[..., 1], target[..., 0]) - torch.atan2(tcp[..., 1], tcp[..., 0])
-    base_turn = limited_base_turn(q[..., 0], tcp, target, q_max[0])
+    base_turn = limited_base_turn(q[..., 0], tcp, target, q_max[0])  # the azimuth gap, +- 2 pi
     scalars = torch.stack(
         [
             torch.log10(distance.squeeze(-1) + 1e-3) / 3.0,
@@ -84,7 +83,7 @@ def build_observation(
         ],
         -1,
     )
-    bearing = torch.stack([torch.sin(turn), torch.cos(turn), base_turn / torch.pi], -1)
+    bearing = torch.stack([torch.sin(base_turn), torch.cos(base_turn), base_turn / torch.pi], -1)
     parts = [
         q / q_max, torch.sin(q), torch.cos(q), qd / qd_max, target, tcp, to_target,
         distance, to_target / (distance + 1e-3), bearing, scalars,

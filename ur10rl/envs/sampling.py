@@ -209,6 +209,8 @@ class ReachSampler:
         todo = torch.arange(n, device=dev)
         for _ in range(rounds):
             k = todo.numel()
+            if self.cells is not None:
+                start_cell = self.cells.index(q_start[todo])
             if radius is None and self.cells is None:  # any valid configuration
                 cand, cand_tcp = self.configurations(k, generator)
                 found = (cand_tcp - tcp_start[todo]).norm(dim=-1) >= self.min_target_distance
@@ -219,8 +221,7 @@ class ReachSampler:
                 continue
             if radius is None:  # anywhere in the start's cell
                 owner = torch.arange(k, device=dev).repeat_interleave(_CELL_TRIES)
-                cell = self.cells.index(q_start[todo])[owner]
-                cand = self._to_plane(self._in_cells(cell, generator), generator)
+                cand = self._to_plane(self._in_cells(start_cell[owner], generator), generator)
             else:  # _TRIES joint steps of up to ~radius rad: they move the TCP by ~radius m
                 owner = torch.arange(k, device=dev).repeat_interleave(_TRIES)
                 shape = (k * _TRIES, 6)
@@ -233,7 +234,7 @@ class ReachSampler:
             if radius is not None:
                 near &= dist <= radius
             if self.cells is not None:
-                near &= self.cells.same(cand, q_start[todo][owner])
+                near &= (self.cells.index(cand) == start_cell[owner]).all(-1)
             ones = torch.ones(k, dtype=torch.long, device=dev)
             first = self._first_valid(cand, cand_tcp, owner, k, near, ones)[:, 0]  # any valid one will do
             found = first >= 0
