@@ -199,3 +199,22 @@ def test_the_eval_config_composes_into_its_schema_and_validates():
     assert set(cfg.baselines) == {"classical", "no_safety"} and cfg.eval.starts_file is None
     with pytest.raises(ValueError, match="exactly one of"):
         EvalConfig().validate()
+
+
+def test_policy_json_carries_the_runs_task_to_the_evaluation(short_run, tmp_path):
+    # policy= builds its held-out pairs from the task in policy.json (an xz-plane run gets xz pairs);
+    # a policy.json from before the task was stored falls back to its timing and tolerance
+    from ur10rl.evaluation.run import load_subject
+    from ur10rl.export import export_run
+
+    paths = export_run(short_run, tmp_path / "export", formats=("pt",))
+    meta_path = paths["pt"].with_name("policy.json")
+    meta = json.loads(meta_path.read_text())
+    meta["task"]["plane"], meta["task"]["curriculum_radius"] = "xz", 0.1
+    meta_path.write_text(json.dumps(meta))
+    task = load_subject(EvalConfig(policy=str(paths["pt"]))).task
+    assert task.plane == "xz" and task.curriculum_radius is None
+    del meta["task"]
+    meta_path.write_text(json.dumps(meta))
+    task = load_subject(EvalConfig(policy=str(paths["pt"]))).task
+    assert task.plane is None and task.dt == meta["dt_s"] and task.horizon_s == meta["horizon_s"]

@@ -41,6 +41,7 @@ def test_export_writes_the_files_and_the_metadata(tiny_run, exported):
     assert meta["robot"]["name"] == "ur10" and meta["dt_s"] == 0.05
     assert meta["joint_velocity_limits_rad_s"] == list(model.qd_max)
     assert meta["success_tolerance_m"] == 0.02 and "Base" in meta["frame"]
+    assert meta["task"]["name"] == "reach3d" and meta["task"]["targets_in_start_cell"] is True
     layout = meta["observation"]["layout"]
     assert [(e["name"], e["size"]) for e in layout] == list(OBSERVATION_LAYOUT)
     assert layout[-1]["offset"] + layout[-1]["size"] == OBSERVATION_SIZE == meta["observation"]["size"]

@@ -15,6 +15,7 @@ import argparse
 import asyncio
 import ipaddress
 
+from ur10rl.kinematics.model import load_robot_model
 from ur10rl.ursim.controller import FAULTS
 from ur10rl.ursim.server import PORTS, StandIn, StandInConfig
 
@@ -71,7 +72,7 @@ def parse_args(argv: list[str] | None = None) -> StandInConfig:
             q0 = ()
         if len(q0) != 6:
             p.error(f"--q0 needs 6 comma-separated numbers (rad), got {a.q0!r}")
-    controller = a.controller or ("e-series" if a.model == "ur10e" else "cb3")
+    controller = a.controller or load_robot_model(a.model).controller
     ports = {name: getattr(a, f"{name}_port") for name in PORTS}
     return StandInConfig(
         host=a.host,

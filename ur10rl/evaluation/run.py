@@ -78,12 +78,15 @@ def load_subject(cfg: EvalConfig) -> Subject:
     if not meta_path.is_file():
         raise FileNotFoundError(f"{meta_path} is missing: ur10rl-export writes it beside policy.pt")
     meta = json.loads(meta_path.read_text())
-    task = {
+    # the run's whole task (plane, target sampling, ...); a policy.json from before it was stored
+    # has only the timing and the tolerance
+    task = meta.get("task") or {
         "dt": meta["dt_s"],
         "horizon_s": meta["horizon_s"],
         "success_tolerance": meta["success_tolerance_m"],
     }
-    task_cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TaskConfig), task)).validate()
+    node = OmegaConf.merge(OmegaConf.structured(TaskConfig), task, {"curriculum_radius": None})
+    task_cfg = OmegaConf.to_object(node).validate()
     safety = as_config(meta["safety_filter"]["config"], SafetyConfig)
     module = torch.jit.load(str(path), map_location="cpu")
     source = {"policy": str(path.resolve()), **meta.get("source", {})}
@@ -102,11 +105,8 @@ def _controllers(
     else:  # a bare export: the evaluation supplies the run's filter
         methods = {"policy": guarded(module, safety_filter, enforce=True)}
 
-    def bare(q, qd, target):
-        return module.forward_with_info(q, qd, target)["qd_policy"]
-
-    if "no_safety" in cfg.baselines:
-        methods["no_safety"] = guarded(bare, safety_filter, enforce=False)
+    if "no_safety" in cfg.baselines:  # the policy's own command: its built-in filter is not run
+        methods["no_safety"] = guarded(module.policy_command, safety_filter, enforce=False)
     planner = None
     if "classical" in cfg.baselines:
         planner = ClassicalPlanner(kin64, cfg.classical, subject.task.dt)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,7 +52,7 @@ class TrainedPolicy:
         node = OmegaConf.merge(OmegaConf.structured(TaskConfig), self.task, overrides)
         return OmegaConf.to_object(node).validate()
 
-    @property
+    @functools.cached_property
     def safety(self) -> Any:
         """The run's ``SafetyConfig``; fields it predates (or a run without one) take today's defaults."""
         from omegaconf import OmegaConf

@@ -71,6 +71,7 @@ def policy_metadata(
         "joint_position_limits_rad": {"min": list(model.q_min), "max": list(model.q_max)},
         "success_tolerance_m": task.get("success_tolerance"),
         "horizon_s": task.get("horizon_s"),
+        "task": dict(task),  # the run's TaskConfig: ur10rl-eval policy= draws the same kind of pairs
         "observation": {"size": OBSERVATION_SIZE, "layout": layout},
         "files": {
             fmt: {"file": name, "batch": {"min": 1, "max": limit}} for fmt, (name, limit) in files.items()

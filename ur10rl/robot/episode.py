@@ -33,7 +33,7 @@ import torch
 from ur10rl.kinematics import load_kinematics
 from ur10rl.robot.base import Robot, RobotConnectionError
 from ur10rl.robot.monitor import SafetyMonitor, validate_state
-from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency_response, load_safety_config
+from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency_response
 
 __all__ = ["EpisodeInterrupted", "EpisodeResult", "Outcome", "StepRecord", "run_episode"]
 
@@ -202,7 +202,7 @@ def run_episode(
     if not dt > 0.0:
         raise ValueError(f"dt must be > 0 s, got {dt}")
     goal = np.asarray(target, dtype=np.float64).reshape(3)
-    th = thresholds or EmergencyThresholds.from_config(load_safety_config().emergency)
+    th = thresholds or EmergencyThresholds.default()
     kin = load_kinematics(robot.model, dtype=torch.float64)
     q_min, q_max = kin.q_min.numpy(), kin.q_max.numpy()
     filt = SafetyFilter.default(robot.model, dt=dt) if safety_filter == "default" else safety_filter

@@ -37,7 +37,7 @@ import torch
 
 from ur10rl.kinematics import load_kinematics
 from ur10rl.robot.base import Robot, RobotState
-from ur10rl.safety import EmergencyThresholds, Response, emergency_response, load_safety_config
+from ur10rl.safety import EmergencyThresholds, Response, emergency_response
 
 __all__ = ["MonitorReading", "SafetyMonitor", "validate_state"]
 
@@ -91,7 +91,7 @@ class SafetyMonitor:
         keep: int = 10000,
     ) -> None:
         self.robot = robot
-        self.thresholds = thresholds or EmergencyThresholds.from_config(load_safety_config().emergency)
+        self.thresholds = thresholds or EmergencyThresholds.default()
         self.velocity_warning = (
             self.thresholds.qd_stop if velocity_warning is None else float(velocity_warning)
         )

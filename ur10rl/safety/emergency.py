@@ -58,6 +58,13 @@ class EmergencyThresholds(NamedTuple):
         c = as_config(cfg, EmergencyConfig)
         return EmergencyThresholds(**{name: float(getattr(c, name)) for name in EmergencyThresholds._fields})
 
+    @staticmethod
+    def default() -> "EmergencyThresholds":
+        """The numbers of ``conf/safety/default.yaml``."""
+        from ur10rl.safety.config import load_safety_config
+
+        return EmergencyThresholds.from_config(load_safety_config().emergency)
+
 
 class EmergencyResult(NamedTuple):
     """Algorithm 5's decision, each (*B,): ``response`` int64 ``Response`` values, ``scale`` the factor on
@@ -70,9 +77,7 @@ class EmergencyResult(NamedTuple):
 
 @torch.jit.unused
 def _default_thresholds() -> EmergencyThresholds:
-    from ur10rl.safety.config import load_safety_config
-
-    return EmergencyThresholds.from_config(load_safety_config().emergency)
+    return EmergencyThresholds.default()
 
 
 def emergency_response(

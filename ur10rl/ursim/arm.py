@@ -137,9 +137,9 @@ class SimArm:
 
     def _kinematics(self) -> None:
         if self._tcp is None:
-            state = self.kin.evaluate(torch.from_numpy(self.q))
-            self._tcp = pose_from_matrix(state.pose.numpy())
-            self._jacobian = state.jacobian.numpy()
+            pose, jacobian = self.kin.forward_and_jacobian(torch.from_numpy(self.q))  # no metrics needed
+            self._tcp = pose_from_matrix(pose.numpy())
+            self._jacobian = jacobian.numpy()
 
     @property
     def tcp_pose(self) -> np.ndarray:

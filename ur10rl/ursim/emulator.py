@@ -38,6 +38,7 @@ class ControlScriptEmulator:
         self.thread: str | None = None  # "speed" or "servo" while that script thread runs
         self._async_move = False
         self._unsupported: set[int] = set()
+        self._async_count = self._async_op = 0  # the async progress register's counters
         self._write_async_progress(-1)
         self._signal(1)
 
@@ -55,10 +56,10 @@ class ControlScriptEmulator:
 
     def _write_async_progress(self, value: int) -> None:
         # the script's async progress register: op id in bits 24-30, running bit 15, progress below
-        self._async_count = (getattr(self, "_async_count", 0) + 1) % 128
+        self._async_count = (self._async_count + 1) % 128
         if value == 0:
-            self._async_op = (getattr(self, "_async_op", 0) + 1) % 128
-        reg = self._async_count * 65536 + getattr(self, "_async_op", 0) * 16777216
+            self._async_op = (self._async_op + 1) % 128
+        reg = self._async_count * 65536 + self._async_op * 16777216
         if value >= 0:
             reg += min(value, 32767) + 32768
         self.ctl.outputs[f"output_int_register_{2 + self.script.reg_offset_int}"] = reg
