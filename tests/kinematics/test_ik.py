@@ -156,7 +156,9 @@ def test_bad_targets_fail_alone(kin, cfg):
     assert not bool(res.ok[2:7].any()) and bool(torch.isnan(res.q[2:7]).all())
     keep = torch.tensor([0, 1, 7, 8])
     assert bool(res.ok[keep].all())
-    assert torch.equal(res.q[keep], alone.q)
+    # rad; the two batch sizes can run different GEMM / LAPACK kernels (last-bit differences), while a
+    # row the bad ones leaked into would be NaN or another solution
+    torch.testing.assert_close(res.q[keep], alone.q, rtol=0.0, atol=1e-9)
     assert res.reason_names()[2] == "INVALID_INPUT"
 
 

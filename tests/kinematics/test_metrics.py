@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 import torch
 from dh_reference import closed_form_det, shoulder_singular_q
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ur10rl.kinematics import KAPPA_MAX, load_kinematics, singularity_metrics
-from ur10rl.kinematics.metrics import POLY_MIN_BATCH
+from ur10rl.kinematics.metrics import POLY_MIN_BATCH, capped_condition_number
 
 DEG = math.pi / 180
 SINGULAR = {
@@ -101,6 +103,39 @@ def test_singular_fixtures_hit_the_ceiling(dtype, name, n):
     assert torch.all(m.manipulability < 1e-6)
     assert torch.all(m.condition_number == KAPPA_MAX)
     assert torch.all(torch.isfinite(m.sigma_min)) and torch.all(m.sigma_min < 1e-5)
+
+
+@pytest.mark.parametrize("n", [1, POLY_MIN_BATCH])
+def test_scripted_kinematics_hit_the_ceiling_exactly(n):
+    """The TorchScript module (what every export carries) keeps the exact cap on both solvers."""
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    scripted = torch.jit.script(kin.module)
+    q = torch.tensor([SINGULAR[k] for k in sorted(SINGULAR)], dtype=torch.float64).repeat(n, 1)
+    assert torch.all(scripted.metrics(q)[1] == KAPPA_MAX)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    sigma_max=st.floats(1e-3, 1e3),
+    ratio=st.floats(0.5, 2.0),
+    dtype=st.sampled_from([torch.float32, torch.float64]),
+)
+def test_cap_is_exact_and_never_exceeded(sigma_max, ratio, dtype):
+    """Where sigma_min * KAPPA_MAX <= sigma_max the result is KAPPA_MAX itself (a selection, not a
+    rounded division); elsewhere it is the ratio, below the cap, with a finite gradient."""
+    smax = torch.tensor([sigma_max], dtype=dtype)
+    smin = (smax / (KAPPA_MAX * ratio)).requires_grad_(True)
+    kappa = capped_condition_number(smax, smin, KAPPA_MAX)
+    kappa.sum().backward()
+    assert torch.isfinite(smin.grad).all()
+    if bool(smin * KAPPA_MAX <= smax):
+        assert kappa.item() == KAPPA_MAX
+    else:
+        assert kappa.item() <= KAPPA_MAX
+        torch.testing.assert_close(
+            kappa.detach(), smax / smin.detach(), rtol=4 * torch.finfo(dtype).eps, atol=0
+        )
+    assert capped_condition_number(smax, torch.zeros_like(smax), KAPPA_MAX).item() == KAPPA_MAX
 
 
 def test_batched_equals_looped():

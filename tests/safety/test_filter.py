@@ -326,7 +326,13 @@ def test_scripted_filter_equals_eager():
     a, ia = eager(q, qd)
     b, ib = scripted(q, qd)
     assert torch.allclose(a, b, atol=1e-12)
-    assert ia.keys() == ib.keys() and all(torch.equal(ia[k], ib[k]) for k in ia)
+    assert ia.keys() == ib.keys()
+    for k in ia:  # flags and responses exactly; the float diagnostics (mu, kappa, scale, rate) to the
+        # command's 1e-12: TorchScript runs its own graph of the arithmetic, not bitwise the eager one
+        if ia[k].is_floating_point():
+            torch.testing.assert_close(ia[k], ib[k], rtol=1e-12, atol=1e-12, msg=k)
+        else:
+            assert torch.equal(ia[k], ib[k]), k
     scripted.reset()
     assert not bool(scripted.latched.any())
 

@@ -27,7 +27,14 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-__all__ = ["KAPPA_MAX", "Metrics", "charpoly_metrics", "gram_metrics_eigh", "singularity_metrics"]
+__all__ = [
+    "KAPPA_MAX",
+    "Metrics",
+    "capped_condition_number",
+    "charpoly_metrics",
+    "gram_metrics_eigh",
+    "singularity_metrics",
+]
 
 #: Ceiling of the condition number. Beyond it the smallest singular value is below float32 noise
 #: (sigma_max ~ 2, so sigma_min < 2e-6); the paper's emergency threshold is 500.
@@ -44,6 +51,20 @@ class Metrics(NamedTuple):
     sigma_min: Tensor
 
 
+def capped_condition_number(sigma_max: Tensor, sigma_min: Tensor, kappa_max: float) -> Tensor:
+    """kappa = sigma_max / sigma_min (*B,), exactly ``kappa_max`` wherever sigma_min * kappa_max <= sigma_max.
+
+    The cap is a selection, not the result of a division: sigma_max / (sigma_max / kappa_max)
+    rounds to one ulp either side of kappa_max depending on the CPU's LAPACK, so ``kappa ==
+    KAPPA_MAX`` holds at every singular configuration on every machine. The denominator is the
+    cap's where capped, so the gradient stays finite (zero there) at sigma_min = 0.
+    """
+    capped = sigma_min * kappa_max <= sigma_max
+    denominator = torch.where(capped, sigma_max / kappa_max, sigma_min)
+    ratio = (sigma_max / denominator).clamp(max=kappa_max)
+    return torch.where(capped, torch.full_like(ratio, kappa_max), ratio)
+
+
 def gram_metrics_eigh(gram: Tensor, mu: Tensor, kappa_max: float) -> tuple[Tensor, Tensor, Tensor]:
     """(mu, kappa, sigma_min) from M = J^T J (*B, 6, 6) and |det J| (*B,), via eigvalsh."""
     lam = torch.linalg.eigvalsh(gram).clamp_min(0.0)
@@ -54,7 +75,7 @@ def gram_metrics_eigh(gram: Tensor, mu: Tensor, kappa_max: float) -> tuple[Tenso
     from_det = mu / torch.prod(sigma[..., 1:], -1).clamp_min(1.0e-30)
     sigma_min = torch.minimum(from_det, sigma[..., 1])
     sigma_min = torch.where(lam[..., 0] > 1e-6 * lam[..., -1], sigma[..., 0], sigma_min)
-    kappa = (sigma_max / torch.maximum(sigma_min, sigma_max / kappa_max)).clamp(max=kappa_max)
+    kappa = capped_condition_number(sigma_max, sigma_min, kappa_max)
     return mu, kappa, sigma_min
 
 
@@ -99,7 +120,7 @@ def charpoly_metrics(
     sigma_max = torch.sqrt(x[1].clamp_min(1.0e-30))
     sigma_min = torch.sqrt(lam_min.clamp_min(1.0e-30))
     sigma_min = torch.where(lam_min > 0.0, sigma_min, torch.zeros_like(sigma_min))
-    kappa = (sigma_max / torch.maximum(sigma_min, sigma_max / kappa_max)).clamp(max=kappa_max)
+    kappa = capped_condition_number(sigma_max, sigma_min, kappa_max)
     return mu, kappa, sigma_min
 
 
