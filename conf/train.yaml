@@ -18,11 +18,14 @@ curriculum:
 
 seed: 0
 total_frames: 60000000
-time_budget_s: 800          # s of PPO iterations; + start, held-out eval and export: make train <= 15 min
+time_budget_s: 760          # s of PPO iterations; + start, held-out eval and export: make train <= 15 min
 checkpoint_every: 10        # iterations
 eval_episodes: 1000         # held-out episodes at the end, whole workspace
 eval_seed: 12345            # never used for training
 resume: null
+# policy.pt (TorchScript, the latch inside) and policy.pt2 (torch.export, ~30 s); policy.onnx takes
+# another ~100 s to write on a 2-core machine: ur10rl-export checkpoint=<run> formats=[onnx]
+export_formats: [pt, pt2]
 
 hydra:
   run:

@@ -6,8 +6,11 @@
   policy.pt2:  torch.export (``torch.export.load(...).module()``)
   policy.onnx: onnxruntime, CPU (when the onnx extra is installed)
 
-Each is one call ``qd_cmd = policy(q, qd, target)`` at B = 1; prints the median and 99th percentile of
-the per-call time and the ratio of the baseline's median to it. A 500 Hz loop has 2 ms per step.
+Each is one call at B = 1 (policy.pt: ``qd_cmd = policy(q, qd, target)`` with its latch inside;
+policy.pt2 and policy.onnx: ``program(q, qd, target, latched, qd_prev)``); prints the median and 99th
+percentile of the per-call time and the ratio of the baseline's median to it. The last row is policy.pt
+of the revision before the braking-aware filter (``baseline.BEFORE_REAL_ARM``), exported and timed
+in the same run (``--skip-before`` leaves it out). A 500 Hz loop has 2 ms per step.
 
 The policy is an untrained actor with the network sizes of ``conf/algo/ppo.yaml`` (weights do not change
 the cost), or the one in ``--checkpoint``.
@@ -18,6 +21,7 @@ Usage: python scripts/bench_export.py [--threads 1] [--budget 1.0] [--checkpoint
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import tempfile
 import time
@@ -25,7 +29,28 @@ import warnings
 from pathlib import Path
 
 import torch
+from baseline import BEFORE_REAL_ARM, run_in, worktree
 from benchmachine import machine
+
+# policy.pt of an earlier revision, untrained, timed at B = 1 in its own process (that tree's ur10rl)
+BEFORE = r"""
+import json, statistics, sys, tempfile, time, warnings
+from pathlib import Path
+import torch
+warnings.filterwarnings("ignore")
+torch.set_num_threads(int(sys.argv[1]))
+sys.path.insert(0, "scripts")
+from bench_export import timed, untrained_run
+from ur10rl.export import export_run
+with tempfile.TemporaryDirectory() as tmp:
+    paths = export_run(untrained_run(Path(tmp)), Path(tmp) / "out", formats=("pt",))
+    policy = torch.jit.load(str(paths["pt"]))
+    q = torch.tensor([[0.3, -1.2, 1.4, -1.8, -1.4, 0.2]])
+    qd, target = torch.full((1, 6), 0.05), torch.tensor([[0.6, 0.2, 0.4]])
+    with torch.no_grad():
+        samples = sorted(timed(lambda: policy(q, qd, target), float(sys.argv[2])))
+print(json.dumps([statistics.median(samples), samples[int(0.99 * (len(samples) - 1))]]))
+"""
 
 
 def timed(fn, budget_s: float, min_reps: int = 50) -> list[float]:
@@ -73,6 +98,7 @@ def main() -> None:
     parser.add_argument(
         "--checkpoint", default=None, help="a checkpoint or run directory (default: untrained)"
     )
+    parser.add_argument("--skip-before", action="store_true", help="leave out the earlier revision's row")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     warnings.filterwarnings("ignore")
@@ -94,15 +120,18 @@ def main() -> None:
         variants = {"eager pipeline (baseline)": trained.deployed(True)}
         variants["policy.pt (TorchScript)"] = torch.jit.load(str(paths["pt"]))
         variants["policy.pt, no filter"] = torch.jit.load(str(bare["pt"]))
-        variants["policy.pt2 (torch.export)"] = torch.export.load(str(paths["pt2"])).module()
         calls = {name: (lambda m=m: m(q, qd, target)) for name, m in variants.items()}
+        program = torch.export.load(str(paths["pt2"])).module()
+        latched, prev = torch.zeros(1, dtype=torch.bool), torch.zeros(1, 6)
+        calls["policy.pt2 (torch.export)"] = lambda: program(q, qd, target, latched, prev)
         if onnx_available() and "onnx" in paths:
             import onnxruntime as ort
 
             opts = ort.SessionOptions()
             opts.intra_op_num_threads = args.threads
             session = ort.InferenceSession(str(paths["onnx"]), opts, providers=["CPUExecutionProvider"])
-            feed = {"q": q.numpy(), "qd": qd.numpy(), "target": target.numpy()}
+            feed = {"q": q.numpy(), "qd": qd.numpy(), "target": target.numpy(), "latched": latched.numpy(),
+                    "qd_prev": prev.numpy()}  # fmt: skip
             calls["policy.onnx (onnxruntime)"] = lambda: session.run(None, feed)
         print(f"{'B = 1':<30}{'median':>10}{'p99':>10}{'vs baseline':>13}")
         base = None
@@ -112,6 +141,14 @@ def main() -> None:
                 med, p99 = statistics.median(samples), samples[int(0.99 * (len(samples) - 1))]
                 base = med if base is None else base
                 print(f"{name:<30}{med * 1e3:>8.3f}ms{p99 * 1e3:>8.3f}ms{base / med:>12.2f}x")
+    if not args.skip_before:
+        out = run_in(
+            worktree(BEFORE_REAL_ARM),
+            f"import sys; sys.argv = ['b', '{args.threads}', '{args.budget}']\n" + BEFORE,
+        )
+        med, p99 = json.loads(out.strip().splitlines()[-1])
+        label = f"policy.pt before ({BEFORE_REAL_ARM})"
+        print(f"{label:<30}{med * 1e3:>8.3f}ms{p99 * 1e3:>8.3f}ms{base / med:>12.2f}x")
     print("a 500 Hz control loop has 2 ms per step; a 125 Hz one (CB3) 8 ms")
 
 

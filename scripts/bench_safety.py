@@ -4,9 +4,10 @@
             weights, fmax accumulation; centroid defuzzification, its only choice close to Algorithm
             2's weighted average), evaluated one input at a time and on array inputs
   ur10rl:   ``FuzzySafety`` hard and soft, eager and TorchScript, at N = 1 and N = 65536
-  filter:   one ``SafetyFilter`` call at B = 1 (velocity and position limits, kinematics of the
-            predicted configuration, Algorithm 5, barrier; with a class scale also a hard fuzzy
-            evaluation), eager and scripted
+  filter:   one ``SafetyFilter`` call at B = 1 (Algorithm 5 on the measured state, speed limits,
+            barrier, Algorithm 5 on the predicted end of the period, the braking-aware check with the
+            capsule model; with a class scale also a hard fuzzy evaluation; without braking: the
+            steps before it), eager and scripted, float64 as inside the exported policy
 
 Prints evaluations/s (median of repeats), per-call times and the ratio to the baseline.
 
@@ -126,26 +127,34 @@ def main() -> None:
                 print(f"{label:<26}{n:>7}{rate:>14,.0f}{t * 1e6:>10.1f}us{rate / base_rate[n]:>13,.0f}x")
     print()
 
-    q = torch.tensor([[0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0]])  # "ready"
-    qd = torch.tensor([[0.1, -0.1, 0.1, 0.05, 0.0, 0.0]])
+    f64 = torch.float64
+    q = torch.tensor([[0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0]], dtype=f64)  # ready
+    qd = torch.tensor([[0.1, -0.1, 0.1, 0.05, 0.0, 0.0]], dtype=f64)
+    cmd = torch.tensor([[0.3, -0.2, 0.2, 0.1, 0.1, 0.0]], dtype=f64)
     cfg = load_safety_config()
     with_fuzzy = OmegaConf.merge(
         OmegaConf.structured(cfg), {"filter": {"class_scale": dict.fromkeys(CLASSES, 1.0)}}
     )
+    no_braking = OmegaConf.merge(OmegaConf.structured(cfg), {"filter": {"braking": {"enabled": False}}})
     variants = (
-        ("default", "limits + kinematics + Algorithm 5 + barrier", lambda: SafetyFilter.default("ur10")),
+        ("default", "everything of conf/safety/default.yaml", lambda: SafetyFilter.default("ur10")),
         ("class_scale", "the same + a hard fuzzy evaluation", lambda: SafetyFilter.from_config(with_fuzzy)),
+        (
+            "no_braking",
+            "the steps before the braking-aware check",
+            lambda: SafetyFilter.from_config(no_braking),
+        ),
     )
     for tag, what, build in variants:
         for name, filt in (("eager", build()), ("TorchScript", torch.jit.script(build()))):
             with torch.no_grad():
-                samples = timed(lambda f=filt: f(q, qd), args.budget)
+                samples = timed(lambda f=filt: f(q, qd, cmd, None, None, qd), args.budget)
             med, p90 = statistics.median(samples), float(np.percentile(samples, 90))
             times = f"median {med * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us"
             print(f"SafetyFilter B=1 {tag:<12}{name:<12} ({what}): {times}")
     kin = SafetyFilter.default("ur10").kinematics
     with torch.no_grad():
-        t_kin = statistics.median(timed(lambda: kin.metrics(q), args.budget))
+        t_kin = statistics.median(timed(lambda: kin.metrics(q), args.budget))  # float64 as above
         t_grad = statistics.median(timed(lambda: kin.manipulability_and_grad(q), args.budget))
     print(f"  of which kinematics (eager): metrics {t_kin * 1e6:.0f} us, d mu / dq {t_grad * 1e6:.0f} us")
 

@@ -1,7 +1,8 @@
 """ur10rl: singularity-aware path planning for the Universal Robots UR10.
 
-Layers, in data-flow order (a lower layer never imports a higher one):
-``kinematics`` -> ``safety`` -> ``envs`` -> ``rl`` -> ``export`` / ``robot``.
+Layers, in data-flow order (a lower layer never imports a higher one; tests/test_package.py checks):
+``motion`` (how the arm follows a command) -> ``kinematics`` -> ``safety`` -> ``envs`` -> ``rl`` ->
+``export`` / ``robot`` -> ``ursim`` (the stand-in controller) / ``evaluation`` -> ``cli``.
 
 Importing the package is cheap: it pulls in torch and nothing heavier. PyBullet, ur_rtde and
 wandb are imported only by the modules that use them.

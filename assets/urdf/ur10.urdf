@@ -4,8 +4,8 @@
   <material name="ur_grey"><color rgba="0.7 0.7 0.72 1.0"/></material>
   <link name="base_link">
     <inertial><origin xyz="0.0 0.0 0.0" rpy="0 0 0"/><mass value="4.0"/><inertia ixx="0.011026763333333333" ixy="0.0" ixz="0.0" iyy="0.011026763333333333" iyz="0.0" izz="0.01125"/></inertial>
-    <visual><origin xyz="0.0 0.0 0.02115" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.0423"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0 0.02115" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.0423"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 -0.0327" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 -0.0327" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry></collision>
   </link>
   <link name="base"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/><inertia ixx="1e-12" ixy="0.0" ixz="0.0" iyy="1e-12" iyz="0.0" izz="1e-12"/></inertial></link>
   <joint name="base_link-base_fixed_joint" type="fixed">
@@ -13,10 +13,12 @@
   </joint>
   <link name="shoulder_link">
     <inertial><origin xyz="0.021 -0.027 0.0" rpy="0 0 0"/><mass value="7.1"/><inertia ixx="0.033651041666666666" ixy="0.0" ixz="0.0" iyy="0.033651041666666666" iyz="0.0" izz="0.019968749999999997"/></inertial>
-    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.15"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.15"/></geometry></collision>
-    <visual><origin xyz="0.0 -0.057999999999999996 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.11599999999999999"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 -0.057999999999999996 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.11599999999999999"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.0245 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.049"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.0245 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.049"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.049 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.049 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry></collision>
   </link>
   <joint name="shoulder_pan_joint" type="revolute">
     <parent link="base"/><child link="shoulder_link"/>
@@ -27,10 +29,16 @@
   </joint>
   <link name="upper_arm_link">
     <inertial><origin xyz="-0.232 0.0 0.158" rpy="0 0 0"/><mass value="12.7"/><inertia ixx="0.02286" ixy="0.0" ixz="0.0" iyy="0.4078223999999999" iyz="0.0" izz="0.4078223999999999"/></inertial>
-    <visual><origin xyz="-0.306 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.06" length="0.612"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.306 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.06" length="0.612"/></geometry></collision>
-    <visual><origin xyz="-0.612 0.0 0.11249999999999999" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.06" length="0.127"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.612 0.0 0.11249999999999999" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.06" length="0.127"/></geometry></collision>
+    <visual><origin xyz="-0.306 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.06" length="0.612"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.306 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.06" length="0.612"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry></collision>
+    <visual><origin xyz="-0.612 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.612 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry></collision>
+    <visual><origin xyz="-0.612 0.0 0.1425" rpy="0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.06" length="0.067"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.612 0.0 0.1425" rpy="0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.06" length="0.067"/></geometry></collision>
+    <visual><origin xyz="-0.612 0.0 0.10899999999999999" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.612 0.0 0.10899999999999999" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry></collision>
   </link>
   <joint name="shoulder_lift_joint" type="revolute">
     <parent link="shoulder_link"/><child link="upper_arm_link"/>
@@ -41,10 +49,16 @@
   </joint>
   <link name="forearm_link">
     <inertial><origin xyz="-0.3323 0.0 0.068" rpy="0 0 0"/><mass value="4.27"/><inertia ixx="0.004323374999999999" ixy="0.0" ixz="0.0" iyy="0.11870681485833333" iyz="0.0" izz="0.11870681485833333"/></inertial>
-    <visual><origin xyz="-0.28615 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.045" length="0.5723"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.28615 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.045" length="0.5723"/></geometry></collision>
-    <visual><origin xyz="-0.5723 0.0 0.0839705" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.069941"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.5723 0.0 0.0839705" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.069941"/></geometry></collision>
+    <visual><origin xyz="-0.28615 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.045" length="0.5723"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.28615 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.045" length="0.5723"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="-0.5723 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.5723 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="-0.5723 0.0 0.061470500000000004" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.024941000000000005"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.5723 0.0 0.061470500000000004" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.024941000000000005"/></geometry></collision>
+    <visual><origin xyz="-0.5723 0.0 0.073941" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.5723 0.0 0.073941" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="elbow_joint" type="revolute">
     <parent link="upper_arm_link"/><child link="forearm_link"/>
@@ -55,8 +69,12 @@
   </joint>
   <link name="wrist_1_link">
     <inertial><origin xyz="0.0 -0.018 0.007" rpy="0 0 0"/><mass value="2.0"/><inertia ixx="0.0034125" ixy="0.0" ixz="0.0" iyy="0.0034125" iyz="0.0" izz="0.002025"/></inertial>
-    <visual><origin xyz="0.0 -0.03535 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0707"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 -0.03535 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0707"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.01285 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0257"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.01285 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0257"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.0257 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.0257 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/><child link="wrist_1_link"/>
@@ -67,8 +85,12 @@
   </joint>
   <link name="wrist_2_link">
     <inertial><origin xyz="0.0 0.018 -0.007" rpy="0 0 0"/><mass value="2.0"/><inertia ixx="0.0034125" ixy="0.0" ixz="0.0" iyy="0.0034125" iyz="0.0" izz="0.002025"/></inertial>
-    <visual><origin xyz="0.0 0.0361 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0722"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0361 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.0722"/></geometry></collision>
+    <visual><origin xyz="0.0 0.013600000000000001 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.027200000000000002"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.013600000000000001 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.027200000000000002"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="0.0 0.027200000000000002 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.027200000000000002 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link"/><child link="wrist_2_link"/>
@@ -79,8 +101,8 @@
   </joint>
   <link name="wrist_3_link">
     <inertial><origin xyz="0.0 0.0 -0.026" rpy="0 0 0"/><mass value="0.365"/><inertia ixx="0.00023344791666666663" ixy="0.0" ixz="0.0" iyy="0.00023344791666666663" iyz="0.0" izz="0.0003695625"/></inertial>
-    <visual><origin xyz="0.0 0.0 -0.01" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.02"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0 -0.01" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.02"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 -0.045" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 -0.045" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="wrist_3_joint" type="revolute">
     <parent link="wrist_2_link"/><child link="wrist_3_link"/>

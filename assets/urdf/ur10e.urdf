@@ -4,8 +4,8 @@
   <material name="ur_grey"><color rgba="0.7 0.7 0.72 1.0"/></material>
   <link name="base_link">
     <inertial><origin xyz="0.0 0.0 0.0" rpy="0 0 0"/><mass value="4.0"/><inertia ixx="0.016509163333333333" ixy="0.0" ixz="0.0" iyy="0.016509163333333333" iyz="0.0" izz="0.01125"/></inertial>
-    <visual><origin xyz="0.0 0.0 0.047850000000000004" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.09570000000000001"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0 0.047850000000000004" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.09570000000000001"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.02070000000000001" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.02070000000000001" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry></collision>
   </link>
   <link name="base"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/><inertia ixx="1e-12" ixy="0.0" ixz="0.0" iyy="1e-12" iyz="0.0" izz="1e-12"/></inertial></link>
   <joint name="base_link-base_fixed_joint" type="fixed">
@@ -13,10 +13,12 @@
   </joint>
   <link name="shoulder_link">
     <inertial><origin xyz="0.021 -0.027 0.0" rpy="0 0 0"/><mass value="7.369"/><inertia ixx="0.03492598958333334" ixy="0.0" ixz="0.0" iyy="0.03492598958333334" iyz="0.0" izz="0.0207253125"/></inertial>
-    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.15"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.075" length="0.15"/></geometry></collision>
-    <visual><origin xyz="0.0 -0.057999999999999996 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.11599999999999999"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 -0.057999999999999996 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.11599999999999999"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.0245 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.049"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.0245 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.075" length="0.049"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.049 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.049 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.075"/></geometry></collision>
   </link>
   <joint name="shoulder_pan_joint" type="revolute">
     <parent link="base"/><child link="shoulder_link"/>
@@ -27,10 +29,16 @@
   </joint>
   <link name="upper_arm_link">
     <inertial><origin xyz="-0.232 0.0 0.158" rpy="0 0 0"/><mass value="13.051"/><inertia ixx="0.0234918" ixy="0.0" ixz="0.0" iyy="0.4200260863158334" iyz="0.0" izz="0.4200260863158334"/></inertial>
-    <visual><origin xyz="-0.30635 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.06" length="0.6127"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.30635 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.06" length="0.6127"/></geometry></collision>
-    <visual><origin xyz="-0.6127 0.0 0.11249999999999999" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.06" length="0.127"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.6127 0.0 0.11249999999999999" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.06" length="0.127"/></geometry></collision>
+    <visual><origin xyz="-0.30635 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.06" length="0.6127"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.30635 0.0 0.176" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.06" length="0.6127"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry></collision>
+    <visual><origin xyz="-0.6127 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.6127 0.0 0.176" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry></collision>
+    <visual><origin xyz="-0.6127 0.0 0.1425" rpy="0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.06" length="0.067"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.6127 0.0 0.1425" rpy="0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.06" length="0.067"/></geometry></collision>
+    <visual><origin xyz="-0.6127 0.0 0.10899999999999999" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.6127 0.0 0.10899999999999999" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.06"/></geometry></collision>
   </link>
   <joint name="shoulder_lift_joint" type="revolute">
     <parent link="shoulder_link"/><child link="upper_arm_link"/>
@@ -41,10 +49,16 @@
   </joint>
   <link name="forearm_link">
     <inertial><origin xyz="-0.3323 0.0 0.068" rpy="0 0 0"/><mass value="3.989"/><inertia ixx="0.0040388625" ixy="0.0" ixz="0.0" iyy="0.11060978513104165" iyz="0.0" izz="0.11060978513104165"/></inertial>
-    <visual><origin xyz="-0.285775 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.045" length="0.57155"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.285775 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><capsule radius="0.045" length="0.57155"/></geometry></collision>
-    <visual><origin xyz="-0.57155 0.0 0.08907499999999999" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.08014999999999999"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="-0.57155 0.0 0.08907499999999999" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.08014999999999999"/></geometry></collision>
+    <visual><origin xyz="-0.285775 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.045" length="0.57155"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.285775 0.0 0.049" rpy="0.0 1.5707963267948966 3.141592653589793"/><geometry><cylinder radius="0.045" length="0.57155"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="-0.57155 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.57155 0.0 0.049" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="-0.57155 0.0 0.066575" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.03514999999999999"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.57155 0.0 0.066575" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.03514999999999999"/></geometry></collision>
+    <visual><origin xyz="-0.57155 0.0 0.08414999999999999" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="-0.57155 0.0 0.08414999999999999" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="elbow_joint" type="revolute">
     <parent link="upper_arm_link"/><child link="forearm_link"/>
@@ -55,8 +69,12 @@
   </joint>
   <link name="wrist_1_link">
     <inertial><origin xyz="0.0 -0.018 0.007" rpy="0 0 0"/><mass value="2.1"/><inertia ixx="0.003583125" ixy="0.0" ixz="0.0" iyy="0.003583125" iyz="0.0" izz="0.00212625"/></inertial>
-    <visual><origin xyz="0.0 -0.037425 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.07485"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 -0.037425 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.07485"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.014925 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.02985"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.014925 0.0" rpy="0.0 1.5707963267948966 -1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.02985"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="0.0 -0.02985 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 -0.02985 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/><child link="wrist_1_link"/>
@@ -67,8 +85,12 @@
   </joint>
   <link name="wrist_2_link">
     <inertial><origin xyz="0.0 0.018 -0.007" rpy="0 0 0"/><mass value="1.98"/><inertia ixx="0.003378375" ixy="0.0" ixz="0.0" iyy="0.003378375" iyz="0.0" izz="0.00200475"/></inertial>
-    <visual><origin xyz="0.0 0.048275 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.09655"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.048275 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.09655"/></geometry></collision>
+    <visual><origin xyz="0.0 0.025775 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.05155"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.025775 0.0" rpy="0.0 1.5707963267948966 1.5707963267948966"/><geometry><cylinder radius="0.045" length="0.05155"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
+    <visual><origin xyz="0.0 0.05155 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.05155 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link"/><child link="wrist_2_link"/>
@@ -79,8 +101,8 @@
   </joint>
   <link name="wrist_3_link">
     <inertial><origin xyz="0.0 0.0 -0.026" rpy="0 0 0"/><mass value="0.615"/><inertia ixx="0.00039334375" ixy="0.0" ixz="0.0" iyy="0.00039334375" iyz="0.0" izz="0.0006226875"/></inertial>
-    <visual><origin xyz="0.0 0.0 -0.01" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.02"/></geometry><material name="ur_grey"/></visual>
-    <collision><origin xyz="0.0 0.0 -0.01" rpy="0.0 0.0 0.0"/><geometry><cylinder radius="0.045" length="0.02"/></geometry></collision>
+    <visual><origin xyz="0.0 0.0 -0.045" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry><material name="ur_grey"/></visual>
+    <collision><origin xyz="0.0 0.0 -0.045" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.045"/></geometry></collision>
   </link>
   <joint name="wrist_3_joint" type="revolute">
     <parent link="wrist_2_link"/><child link="wrist_3_link"/>

@@ -5,8 +5,8 @@ host: 127.0.0.1          # the controller; ur_rtde's ports are fixed (RTDE 30004
 model: null              # ur10 | ur10e; null: the robot config's name. Checked against the controller.
 control_hz: null         # null: the controller's rate (125 Hz CB3, 500 Hz e-Series, REFERENCE §4)
 mode: speed              # speed: speedJ of the held policy velocity each cycle; servo: servoJ to its integral
-acceleration: 4.0        # rad/s^2 for speedJ (ours: a 0.4 rad/s change in 0.1 s; 1/10 of qdd_max)
-deceleration: 4.0        # rad/s^2 for speedStop / stopJ
+acceleration: null       # rad/s^2 for speedJ; null: the robot's motion.acceleration (conf/robot), which the filter assumes
+deceleration: null       # rad/s^2 for speedStop / stopJ; null: the same
 servo_lookahead: 0.1     # s, servoJ (typical 0.03-0.2, REFERENCE §4)
 servo_gain: 300.0        # servoJ proportional gain (typical 100-2000)
 # Watchdog: the link is stale when the controller timestamp has not advanced for this long. 0.08 s is

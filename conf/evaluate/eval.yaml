@@ -18,7 +18,7 @@ robot:                  # backend=ursim. null: conf/backend/ursim.yaml's value (
   model: null           # ur10 | ur10e, checked against the controller; null: the policy's robot
   control_hz: null
   mode: null            # speed | servo
-  acceleration: null
+  acceleration: null    # speedJ's a; prefer the top-level acceleration below (one knob for every backend)
   deceleration: null
   servo_lookahead: null
   servo_gain: null
@@ -54,6 +54,11 @@ classical:
 plots: true
 plot_episodes: 10
 trajectories: true      # trajectories_<method>.npz: every step of every episode
+# How the arms follow commands (conf/robot: motion). acceleration: speedJ's a in rad/s^2 sent to the robot,
+# followed by the simulated arms and told to the policy's filter (null: the robot's motion.acceleration,
+# 4.0). latency_cycles: the simulators' command latency (null: drawn per episode, 0 to the robot's 2).
+acceleration: null
+latency_cycles: null
 
 hydra:
   run:

@@ -24,6 +24,16 @@ limits:
   qd_max: [2.0943951023931953, 2.0943951023931953, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793]  # 120, 120, 180, 180, 180, 180 deg/s
   qdd_max: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
   effort: [330.0, 330.0, 150.0, 56.0, 56.0, 56.0]
+# How the controller follows a speedJ command (REFERENCE §4, §6): every cycle the joint velocities move
+# toward the command on a straight line in velocity space, the joint with the farthest to go at
+# `acceleration` (speedJ's a), the others in proportion, none faster than qdd_max; a new command acts
+# `latency_cycles` cycles after it was sent. Every simulator, the safety filter (which assumes it),
+# the exported policy (policy.json) and the robot backends (the a they send) read it here.
+motion:
+  control_hz: 125.0         # CB3 controller cycle (UR: 125 Hz CB3, 500 Hz e-Series)
+  acceleration: 4.0         # rad/s^2 (ours: 1/10 of qdd_max; ur_rtde's default 0.5, MATLAB's UR examples 1.2)
+  latency_cycles: 2         # at most this many cycles until a command acts (0-2 seen): the filter allows for
+                            # all of them, simulators draw from 0..this
 inertial:
   base: {mass: 4.0, com: [0.0, 0.0, 0.0]}
   shoulder: {mass: 7.1, com: [0.021, -0.027, 0.0]}
@@ -32,8 +42,9 @@ inertial:
   wrist_1: {mass: 2.0, com: [0.0, -0.018, 0.007]}
   wrist_2: {mass: 2.0, com: [0.0, 0.018, -0.007]}
   wrist_3: {mass: 0.365, com: [0.0, 0.0, -0.026]}
-# Primitive collision/visual geometry (capsules and cylinders), sized to the arm; make_urdf derives the
-# segment end points from the DH values above and these radii and lateral offsets (m).
+# Collision/visual geometry: capsules sized to the arm. ur10rl/kinematics/geometry.py derives their
+# segment end points from the DH values above and these radii, offsets and gaps (m); the URDF, PyBullet
+# and the torch collision model all read them from there.
 geometry:
   base_radius: 0.075
   shoulder_radius: 0.075
@@ -42,6 +53,8 @@ geometry:
   wrist_radius: 0.045
   upper_arm_offset: 0.176   # tube offset along the joint-2 axis from the shoulder-pan axis
   forearm_offset: 0.049
+  base_gap: 0.01            # base column top to shoulder housing bottom: the pan joint turns between them
+  flange_thickness: 0.02    # the wrist-3 flange disc behind tool0; wrist 2's housing ends at its back
 poses:
   ready: [0.0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, -1.5707963267948966, 0.0]  # (0,-90,90,-90,-90,0) deg, regular
   home: [0.0, -1.5707963267948966, 0.0, -1.5707963267948966, 0.0, 0.0]  # UR "home": upright, doubly singular (q3 = q5 = 0)

@@ -18,7 +18,7 @@ emergency:
   rate_critical_hz: ${.rate_warning_hz}
   rate_stop_hz: ${.rate_warning_hz}
 filter:
-  dt: 0.008               # s, control period; UR CB3 RTDE runs at 125 Hz (REFERENCE §4). Envs pass their own.
+  dt: 0.05                # s a command is held: the policy period (conf/task: dt); callers pass their own
   barrier:
     # Singularity barrier (ours): remove the part of a command that would make mu fall faster than
     # d(mu)/dt >= -rate * (mu - floor); motion that raises mu is always allowed.
@@ -40,6 +40,22 @@ filter:
   #                 warning: "${...emergency.scale_warning}", caution: 1.0, safe: 1.0, optimal: 1.0}
   # A fuzzy emergency_stop then zeroes the step without latching (only Algorithm 5 latches).
   class_scale: null
+  # The braking-aware check (ours): the arm follows speedJ at a bounded acceleration (conf/robot:
+  # motion), so a command passes only if the arm, following it for one period and then braking at
+  # that bound, stays inside the limits, out of Algorithm 5's stop region, in its singularity-free cell
+  # and clear of itself and the mounting surface. Otherwise the largest of `scales` x the command that
+  # does; failing all, braking (which the previous period's check verified). docs/safety.md §6.
+  braking:
+    enabled: true
+    limit_margin: 0.02    # rad kept from every joint limit, the stopping position included
+    mu_margin: 2.0        # x mu_stop: mu >= 0.01 on the whole predicted motion (kappa <= 500 follows:
+                          # no configuration with mu >= 0.01 has kappa > 392 among 400k sampled)
+    critical_margin: 1.1  # where faster than speed_margin x qd_stop: mu >= 1.1 mu_critical, kappa <= kappa_critical / 1.1
+    speed_margin: 0.9
+    clearance: 0.01       # m between capsules (self-collision) and above the mounting surface
+    collision: true       # check (d) with the capsule model of conf/robot geometry
+    brake_samples: 3      # states sampled on the braking line (besides the stop); the period: 3 cycles
+    scales: [1.0, 0.5, 0.25, 0.0]
 fuzzy:
   rules: conf/safety/fuzzy45.yaml   # relative to the project root
   temperature: 0.05                 # soft-mode tau (membership units): shaping signal for the env

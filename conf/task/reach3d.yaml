@@ -28,5 +28,5 @@ weights:
   progress: 10.0          # R_progress = w * (previous distance - distance), potential-based
   singularity: 0.1        # P_singularity = w * (1 - soft fuzzy safety score)
   velocity: 0.01          # P_velocity = w * mean((qd_cmd / qd_max)^2)
-  limit: 0.1              # P_limit = w on a step the filter holds a joint at its limit (ours)
+  limit: 0.1              # P_limit = w on a step the filter holds the arm at a joint limit or an obstacle (ours)
   stop: 50.0              # penalty on an emergency stop, protective stop or collision (terminal)

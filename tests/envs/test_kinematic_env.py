@@ -133,3 +133,66 @@ def test_shaping_distance_is_checked_and_success_stays_straight():
     assert torch.allclose(straight["r_distance"], -straight["distance"])
     assert bool((-path["r_distance"] >= straight["distance"] - 1e-6).all())
     assert bool((-path["r_distance"] > straight["distance"] + 1e-3).any())
+
+
+def test_arms_follow_speedj_at_their_acceleration_and_latency():
+    # REFERENCE §6: from rest, a full command reaches a * t after t s, the leading joint at a, the others
+    # in proportion; with a latency of 2 cycles the first two cycles still follow the previous command
+    env = make_env("kinematic", num_envs=3, task_overrides={"horizon_s": 1.0})
+    env.set_motion((4.0, 4.0), (0, 0))
+    starts, targets, _ = pairs_with_solution(env.kin, 3)
+    env.set_evaluation_set(starts, targets)
+    td = env.reset()
+    env.safety_filter.use_braking = False  # the plant alone: the filter's check would cut nothing here anyway
+    action = torch.tensor([[0.5, -0.25, 0.1, 0.0, 0.2, -0.3]]).expand(3, 6)
+    td = env.step(td.set("action", action))["next"]
+    lead = env.qd.abs().amax(-1)
+    assert torch.allclose(lead, torch.full((3,), 4.0 * env.task.dt), atol=1e-5)
+    share = env.qd / (action * env.kin.qd_max)
+    assert torch.allclose(share[:, [0, 1, 2, 4, 5]], share[:, :1].expand(3, 5), atol=1e-5)
+    env.set_motion((4.0, 4.0), (2, 2))
+    td = env.reset()
+    before = env.q.clone()
+    td = env.step(td.set("action", action))["next"]
+    # two cycles of the previous (zero) command: 4 of the 6 cycles ramp, so the arm moved less
+    assert float(env.qd.abs().amax(-1).max()) == pytest.approx(4.0 * env.task.dt * 4 / 6, abs=1e-5)
+    assert bool((env.q - before).abs().amax(-1).gt(0).all())
+
+
+def test_set_motion_checks_its_ranges():
+    env = make_env("kinematic", num_envs=2)
+    with pytest.raises(ValueError, match="acceleration"):
+        env.set_motion((5.0, 2.0))
+    with pytest.raises(ValueError, match="latency"):
+        env.set_motion((2.0, 5.0), (3, 1))
+    env.set_motion((2.0, 10.0), (0, 2))
+    env.reset()
+    assert bool(((env.acceleration >= 2.0) & (env.acceleration <= 10.0)).all())
+    assert bool(((env.latency >= 0) & (env.latency <= 2)).all())
+
+
+def test_the_floor_ends_an_episode_as_a_collision():
+    # the ready pose, the shoulder driven down (no filter: the plant and the capsule model alone)
+    env = make_env("kinematic", num_envs=1, task_overrides={"horizon_s": 5.0})
+    env.set_safety_filter(False)
+    env.set_motion((40.0, 40.0), (0, 0))
+    q = torch.tensor([env.kin.model.poses["ready"]])
+    env.set_evaluation_set(q, env.kin.forward(q)[:, :3, 3] + 0.3)
+    td = env.reset()
+    down = torch.zeros(1, 6)
+    down[0, 1] = 1.0  # shoulder lift forward and down
+    for _ in range(100):
+        td = env.step(td.set("action", down))["next"]
+        if bool(td["done"].all()):
+            break
+    info = td["info"]
+    assert bool(info["collision"]) and bool(td["terminated"].all()) and not bool(info["success"])
+
+
+def test_info_reports_what_the_arm_went_through():
+    env = make_env("kinematic", num_envs=16)
+    out = env.rollout(10, break_when_any_done=False)
+    info = out["next", "info"]
+    assert bool((info["mu_min"] <= info["manipulability"] + 1e-6).all())
+    assert bool((info["limit_gap"] > 0).all()) and bool((info["critical_cycles"] >= 0).all())
+    assert set(info["executed_response"].unique().tolist()) <= {0, 1, 2, 3}

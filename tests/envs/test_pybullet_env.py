@@ -11,7 +11,7 @@ from ik_drive import drive, pairs_with_solution
 from torchrl.envs.utils import check_env_specs
 
 from ur10rl.envs import compose_env_config
-from ur10rl.envs.factory import _build, make_env_from_config
+from ur10rl.envs.factory import build_env, make_env_from_config
 from ur10rl.envs.pybullet_env import save_gif
 
 pytest.importorskip("pybullet")
@@ -19,7 +19,7 @@ pytest.importorskip("pybullet")
 
 def single_world(n: int, **task):
     env_cfg, task_cfg, robot = compose_env_config("pybullet", arms_per_world=n, task_overrides=task or None)
-    return _build(env_cfg, task_cfg, robot, n, seed=0), env_cfg, task_cfg
+    return build_env(env_cfg, task_cfg, robot, n, seed=0), env_cfg, task_cfg
 
 
 @pytest.mark.parametrize("n", [1, 3])
@@ -39,15 +39,17 @@ def test_pybullet_follows_the_kinematic_env_under_the_same_commands():
         ready = torch.tensor(pb.kin.model.poses["ready"], dtype=torch.float32)
         starts = torch.stack([ready, ready + torch.tensor([0.3, 0.2, -0.3, 0.2, 0.3, 0.0])])
         targets = pb.kin.forward(starts)[:, :3, 3] + torch.tensor([0.3, 0.0, 0.0])
-        for env in (pb, kin):
+        for env in (pb, kin):  # both arms ramp at 4 rad/s^2 with the same latency
             env.set_evaluation_set(starts, targets)
+            env.set_motion((4.0, 4.0), (1, 1))
         tp, tk = pb.reset(), kin.reset()
         t = torch.arange(20, dtype=torch.float32)[:, None, None] * task_cfg.dt
         actions = 0.25 * torch.sin(2 * math.pi * 0.5 * t + torch.arange(6) * 0.7).expand(20, 2, 6)
         for k in range(20):
             tp = pb.step(tp.set("action", actions[k]))["next"]
             tk = kin.step(tk.set("action", actions[k]))["next"]
-        # after 1 s of motion, PyBullet's velocity-controlled joints stay within 0.01 rad of the integrator
+        # after 1 s of motion, PyBullet's velocity motors (fed speedJ's ramp) stay within 0.01 rad of the
+        # kinematic env's ramp
         assert (pb.q - kin.q).abs().max() < 0.01, (pb.q - kin.q).abs().max()
     finally:
         pb.close()

@@ -134,8 +134,11 @@ def test_without_cells_some_targets_lie_in_another_cell(sampler):
 @pytest.mark.parametrize("robot", ["ur10", "ur10e"])
 def test_the_folded_elbow_where_cells_could_join_always_collides(robot):
     # ur10rl/kinematics/cells.py: the shoulder band count is only undefined with the elbow folded
-    # past cos q3 = (d5^2 - a2^2 - a3^2) / (2 a2 a3) (~170 deg); the arm touches itself there
+    # past cos q3 = (d5^2 - a2^2 - a3^2) / (2 a2 a3) (~170 deg); the arm touches itself there: there
+    # the wrist axis passes d5 from the shoulder's, closer than the shoulder housing and forearm radii
+    # (0.12 m: by 4.3 mm on the UR10, 0.15 mm on the UR10e), not just the mounting surface
     from ur10rl.envs.collision import SelfCollisionChecker
+    from ur10rl.kinematics.collision import CapsuleCollision
 
     kin = load_kinematics(robot, dtype=torch.float64)
     (a2, a3), d5 = kin.model.a[1:3], kin.model.d[4]
@@ -146,3 +149,4 @@ def test_the_folded_elbow_where_cells_could_join_always_collides(robot):
         fold + torch.rand(400, generator=g, dtype=kin.dtype) * (math.pi - fold)
     )
     assert not bool(SelfCollisionChecker(kin.model.urdf, kin.model.joints)(q).any())
+    assert bool((CapsuleCollision(kin.model).pair_distances(q).amin(-1) < 0).all())

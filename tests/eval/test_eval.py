@@ -65,8 +65,10 @@ def test_an_exported_policy_pt_evaluates_like_its_checkpoint(short_run, checkpoi
         assert math.isclose(got["final_distance_m"]["mean"], want["final_distance_m"]["mean"], rel_tol=1e-5)
 
 
-def test_the_classical_planner_reaches_its_targets_and_the_filter_reports_when_off(short_run):
-    """Unfiltered, Algorithm 1's goal plus joint-space motion reaches most targets within 10 s."""
+def test_the_classical_planner_through_the_filter_and_without_it(short_run):
+    """Algorithm 1's goal plus a straight joint-space line at 0.5 rad/s: unfiltered, the arm goes where
+    the line goes, and the env judges what it went through (Algorithm 5 on the executed states, the
+    capsules); through the filter, on the same pairs, no episode ends in a stop or a collision."""
     from ur10rl.evaluation.config import ClassicalConfig
     from ur10rl.evaluation.controllers import ClassicalPlanner, guarded
     from ur10rl.evaluation.episodes import sample_pairs
@@ -80,14 +82,17 @@ def test_the_classical_planner_reaches_its_targets_and_the_filter_reports_when_o
     env = runner.make_env(16)
     starts, targets = sample_pairs(env, 16)
     env.close()
-    planner = ClassicalPlanner(
-        load_kinematics(trained.robot, dtype=torch.float64), ClassicalConfig(), task.dt
-    )
-    rollout = runner.run(guarded(planner, trained.safety_filter(), enforce=False), starts, targets)
-    assert int((rollout.outcome == int(Outcome.SUCCESS)).sum()) >= 10
-    assert bool(planner.planned.all()) and not bool(rollout.emergency_stop.any())
-    assert float(rollout.qd_cmd.abs().amax()) <= 0.5 + 1e-6  # its speed cap (rad/s)
-    assert torch.equal(rollout.qd_cmd, rollout.qd_policy)  # off: nothing filtered
+    kin = load_kinematics(trained.robot, dtype=torch.float64)
+    bad = (int(Outcome.EMERGENCY_STOP), int(Outcome.COLLISION), int(Outcome.PROTECTIVE_STOP))
+    planner = ClassicalPlanner(kin, ClassicalConfig(), task.dt)
+    off = runner.run(guarded(planner, trained.safety_filter(), enforce=False), starts, targets)
+    assert bool(planner.planned.all()) and not bool(off.emergency_stop.any())  # the filter only reported
+    assert float(off.qd_cmd.abs().amax()) <= 0.5 + 1e-6  # its speed cap (rad/s)
+    assert torch.equal(off.qd_cmd, off.qd_policy)  # off: nothing filtered
+    assert any(int(o) in bad for o in off.outcome)  # straight lines cross low-mu regions and the arm itself
+    planner = ClassicalPlanner(kin, ClassicalConfig(), task.dt)
+    on = runner.run(guarded(planner, trained.safety_filter(), enforce=True), starts, targets)
+    assert not any(int(o) in bad for o in on.outcome), on.outcome.tolist()
 
 
 def test_the_env_passes_commands_through_when_its_filter_is_off(short_run):
@@ -95,18 +100,26 @@ def test_the_env_passes_commands_through_when_its_filter_is_off(short_run):
 
     from ur10rl.evaluation.runners import EnvRunner
     from ur10rl.export import load_trained_policy
+    from ur10rl.motion import speedj_period
 
     trained = load_trained_policy(short_run)
-    env = EnvRunner("kinematic", trained.task_config(), trained.robot, trained.safety).make_env(2)
-    home = torch.tensor([[0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0], READY])  # singular, regular
-    env.set_evaluation_set(home, torch.tensor([[0.6, 0.2, 0.4], [0.6, 0.2, 0.4]]))
+    runner = EnvRunner("kinematic", trained.task_config(), trained.robot, trained.safety, latency_cycles=0)
+    env = runner.make_env(2)
+    start = torch.tensor([READY, READY])
+    start[1, 0] = env.kin.q_max[0] - 0.1  # 0.1 rad from the base's limit: a filter would cut this
+    env.set_evaluation_set(start, torch.tensor([[0.6, 0.2, 0.4], [0.6, 0.2, 0.4]]))
     env.set_safety_filter(False)
     env.reset()
-    action = torch.full((2, 6), 0.5)
+    action = torch.full((2, 6), 1.0)
     nxt = env.step(TensorDict({"action": action}, batch_size=[2]))["next"]
     env.close()
-    assert torch.allclose(env.q, home.float() + 0.5 * env.kin.qd_max * env.task.dt, atol=1e-6)
-    assert int(nxt["info", "response"][0]) == 3 and not bool(nxt["info", "emergency_stop"].any())
+    cmd = action * env.kin.qd_max
+    bound = torch.minimum(torch.full((2, 1), runner.acceleration), env.kin.qdd_max)
+    late = torch.zeros(2, dtype=torch.long)
+    zero = torch.zeros(2, 6)
+    q_k, _ = speedj_period(start, zero, cmd, zero, bound, late, env.timing.cycle_s, env.timing.cycles)
+    assert torch.allclose(env.q, q_k[:, -1], atol=1e-6)  # the command ran as it was: nothing was cut
+    assert not bool(nxt["info", "emergency_stop"].any())
 
 
 @pytest.mark.slow

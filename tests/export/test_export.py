@@ -20,11 +20,14 @@ TOL = 1e-5
 READY = [0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0]
 
 
-def env_of(trained, n: int, seed: int):
+def env_of(trained, n: int, seed: int, acceleration: float = 4.0):
+    """The run's kinematic env, every arm following speedJ at ``acceleration``."""
     from ur10rl.envs import make_env_from_config
-    from ur10rl.envs.config import EnvConfig
+    from ur10rl.envs.config import EnvConfig, MotionRanges
 
-    cfg = EnvConfig(name="kinematic", num_envs=n, seed=seed)
+    cfg = EnvConfig(
+        name="kinematic", num_envs=n, seed=seed, motion=MotionRanges([acceleration, acceleration])
+    )
     return make_env_from_config(
         cfg, trained.task_config(curriculum_radius=None), trained.robot, trained.safety
     )
@@ -45,8 +48,14 @@ def test_export_writes_the_files_and_the_metadata(tiny_run, exported):
     layout = meta["observation"]["layout"]
     assert [(e["name"], e["size"]) for e in layout] == list(OBSERVATION_LAYOUT)
     assert layout[-1]["offset"] + layout[-1]["size"] == OBSERVATION_SIZE == meta["observation"]["size"]
-    assert meta["safety_filter"]["included"] is True and "latch" in meta["safety_filter"]
-    assert meta["files"]["pt2"]["batch"]["max"] == 255 and meta["files"]["pt"]["batch"]["max"] is None
+    assert meta["safety_filter"]["included"] is True
+    motion = meta["motion"]  # what the filter assumes, from conf/robot/ur10.yaml
+    assert motion["acceleration_rad_s2"] == model.motion.acceleration and motion["control_hz"] == 125.0
+    assert (motion["latency_cycles"], motion["period_cycles"]) == (model.motion.latency_cycles, 7)
+    files = meta["files"]
+    assert files["pt2"]["batch"]["max"] == 255 and files["pt"]["batch"]["max"] is None
+    assert "reset()" in files["pt"]["latch"] and "latched_out" in files["pt2"]["latch"]
+    assert files["pt2"]["signature"].startswith("qd_cmd, latched_out")
     assert meta["versions"]["torch"] == importlib.metadata.version("torch")
     assert (
         meta["source"]["run_dir"] == str(tiny_run.resolve())
@@ -56,14 +65,20 @@ def test_export_writes_the_files_and_the_metadata(tiny_run, exported):
 
 
 def test_the_exported_policy_replays_the_env_step_for_step(tiny_run, exported):
-    """policy.pt, fed the env's state, returns the velocity the env applied (kinematic: qd after the step)."""
+    """policy.pt, fed the env's measured states and command in effect, asks what the env's actor asked;
+    its own step filters that as an eager filter in front of a robot does (deployed timing: whole CB3
+    cycles, its own latch and the command it sent last)."""
     from ur10rl.export import load_trained_policy
 
     trained = load_trained_policy(tiny_run)
     scripted = torch.jit.load(str(exported["pt"]))
+    scripted.reset()
+    reference = trained.safety_filter().double()
     env = env_of(trained, 24, seed=5)
     td = env.reset()
     done = torch.zeros(24, dtype=torch.bool)
+    latched, prev = torch.zeros(24, dtype=torch.bool), torch.zeros(24, 6, dtype=torch.float64)
+    env_cmd = torch.zeros(24, 6)  # the command in effect in the env (what its observation holds)
     checked = 0
     try:
         for _ in range(40):
@@ -73,12 +88,14 @@ def test_the_exported_policy_replays_the_env_step_for_step(tiny_run, exported):
             asked = td["action"] * env.kin.qd_max
             nxt = env.step(td)["next"]
             with torch.no_grad():
-                out = scripted(q, qd, target)
                 info = scripted.forward_with_info(q, qd, target)
+                mine = scripted.step(q, qd, target, torch.zeros(24, dtype=torch.bool), env_cmd)  # the env's
+                accel = torch.full((24,), 4.0, dtype=torch.float64)
+                want, f = reference(q.double(), qd.double(), info["qd_policy"].double(), latched, accel, prev)
+            latched, prev, env_cmd = f["emergency_stop"], want, env.qd_cmd.clone()
             alive = ~done
-            assert (out - env.qd)[alive].abs().max() <= TOL
-            assert (info["qd_policy"] - asked)[alive].abs().max() <= TOL
-            assert torch.equal(info["qd_cmd"], out)
+            assert (mine["qd_policy"] - asked)[alive].abs().max() <= TOL  # same observation, same command
+            assert (info["qd_cmd"].double() - want)[alive].abs().max() <= TOL
             checked += int(alive.sum())
             done |= nxt["done"].reshape(-1)
             td = nxt
@@ -89,15 +106,20 @@ def test_the_exported_policy_replays_the_env_step_for_step(tiny_run, exported):
 
 def test_torch_export_matches_the_eager_policy(tiny_run, exported):
     from ur10rl.export import load_trained_policy
+    from ur10rl.export.artifacts import _polynomial_solver
 
-    eager = load_trained_policy(tiny_run).deployed(True)
+    eager = _polynomial_solver(load_trained_policy(tiny_run).deployed(True))  # the solver the program uses
     program = torch.export.load(str(exported["pt2"])).module()
     torch.manual_seed(0)
     for n in (1, 16):
         q = torch.tensor([READY]) + 0.3 * torch.randn(n, 6)
         qd, target = 0.2 * torch.randn(n, 6), torch.tensor([[0.6, 0.2, 0.4]]) + 0.1 * torch.randn(n, 3)
+        latched, prev = torch.zeros(n, dtype=torch.bool), 0.1 * torch.randn(n, 6)
         with torch.no_grad():
-            assert (program(q, qd, target) - eager(q, qd, target)).abs().max() <= TOL
+            qd_cmd, latched_out, _ = program(q, qd, target, latched, prev)
+            ref = eager.step(q, qd, target, latched, prev)
+        assert (qd_cmd - ref["qd_cmd"]).abs().max() <= TOL
+        assert torch.equal(latched_out, ref["emergency_stop"])
 
 
 def test_the_deterministic_action_is_torchrls_even_when_tanh_saturates(tiny_run):
@@ -118,18 +140,46 @@ def test_the_deterministic_action_is_torchrls_even_when_tanh_saturates(tiny_run)
     assert torch.equal(mine, expected)
 
 
-def test_an_emergency_stop_zeroes_only_that_call(exported):
-    """Stateless: the latch is the caller's; the next call at a regular state moves again."""
+def test_an_emergency_stop_stays_until_reset(exported):
+    """Driven into an emergency stop (Algorithm 5 on the measured state), policy.pt returns zeros on
+    every later call, at any state, and says so, until reset(); the explicit-state program likewise
+    until its caller clears the latch it fed back."""
     policy = torch.jit.load(str(exported["pt"]))
+    program = torch.export.load(str(exported["pt2"])).module()
     home = torch.tensor([[0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]])  # doubly singular
     ready = torch.tensor([READY])
     target, qd = torch.tensor([[0.6, 0.2, 0.4]]), torch.zeros(1, 6)
+    policy.reset()
     with torch.no_grad():
         stop = policy.forward_with_info(home, qd, target)
+        later = [policy.forward_with_info(ready + 0.1 * k, qd, target) for k in range(5)]
+        plain = policy(ready, qd, target)
+        policy.reset()
         again = policy.forward_with_info(ready, qd, target)
-    assert bool(stop["emergency_stop"]) and int(stop["response"]) == 3
+        cmd, latched, response = program(
+            home, qd, target, torch.zeros(1, dtype=torch.bool), torch.zeros(1, 6)
+        )
+        held, still, _ = program(ready, qd, target, latched, cmd)
+    assert bool(stop["emergency_stop"]) and int(stop["current_response"]) == 3
     assert torch.equal(stop["qd_cmd"], torch.zeros(1, 6))
+    assert all(bool(x["emergency_stop"]) and torch.equal(x["qd_cmd"], torch.zeros(1, 6)) for x in later)
+    assert torch.equal(plain, torch.zeros(1, 6))
     assert not bool(again["emergency_stop"]) and float(again["qd_cmd"].abs().max()) > 0.0
+    assert bool(latched) and int(response) == 3 and bool(still) and torch.equal(held, torch.zeros(1, 6))
+
+
+def test_the_latch_refuses_a_batch_change_and_resets_per_row(exported):
+    policy = torch.jit.load(str(exported["pt"]))
+    home = torch.tensor([[0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]])
+    q = torch.cat([home, torch.tensor([READY])])
+    target, qd = torch.tensor([[0.6, 0.2, 0.4]]).expand(2, 3), torch.zeros(2, 6)
+    policy.reset()
+    with torch.no_grad():
+        assert policy.forward_with_info(q, qd, target)["emergency_stop"].tolist() == [True, False]
+        with pytest.raises(Exception, match="reset"):  # TorchScript raises it as torch.jit.Error
+            policy(q[:1], qd[:1], target[:1])
+        policy.reset(torch.tensor([True, False]))
+        assert not bool(policy.forward_with_info(q[[1, 1]], qd, target)["emergency_stop"].any())
 
 
 def test_policy_pt_loads_and_runs_in_a_process_without_ur10rl(tmp_path, exported):
@@ -175,7 +225,8 @@ def test_export_without_the_filter_returns_the_bare_command(tiny_run, tmp_path):
     q = torch.tensor([[0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]])  # singular: a filter would stop
     args = (q, torch.zeros(1, 6), torch.tensor([[0.6, 0.2, 0.4]]))
     with torch.no_grad():
-        assert (bare(*args) - eager.policy_command(*args)).abs().max() <= TOL
+        bare.reset()
+        assert (bare(*args) - eager.policy_command(*args, torch.zeros(1, 6))).abs().max() <= TOL
         assert float(bare(*args).abs().max()) > 0.0
         assert not bool(bare.with_filter)
 
@@ -201,11 +252,18 @@ def test_policy_onnx_runs_in_onnxruntime(tiny_run, tmp_path):
     qd = 0.05 * torch.randn(32, 6)
     eager = _polynomial_solver(trained.deployed(True))  # the solver the ONNX graph uses
     for rows in (slice(0, 1), slice(0, 32)):
-        feed = {"q": q[rows].numpy(), "qd": qd[rows].numpy(), "target": target[rows].numpy()}
-        (out,) = session.run(None, feed)
+        n = q[rows].shape[0]
+        latched, prev = torch.zeros(n, dtype=torch.bool), torch.zeros(n, 6)
+        feed = {"q": q[rows].numpy(), "qd": qd[rows].numpy(), "target": target[rows].numpy(),
+                "latched": latched.numpy(), "qd_prev": prev.numpy()}  # fmt: skip
+        out, latched_out, _ = session.run(None, feed)
         with torch.no_grad():
-            ref = eager(q[rows], qd[rows], target[rows])
-        assert out.shape == tuple(ref.shape) and (torch.from_numpy(out) - ref).abs().max() <= 1e-4
+            ref = eager.step(q[rows], qd[rows], target[rows], latched, prev)
+        assert (
+            out.shape == tuple(ref["qd_cmd"].shape)
+            and (torch.from_numpy(out) - ref["qd_cmd"]).abs().max() <= 1e-4
+        )
+        assert latched_out.tolist() == ref["emergency_stop"].tolist()
 
 
 def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:

@@ -1,4 +1,5 @@
-"""The committed URDFs are the generator's output, load in PyBullet, and agree with the kinematics."""
+"""The committed URDFs are the generator's output, standard URDF (urdfdom reads every shape), load in
+PyBullet, and agree with the kinematics."""
 
 from __future__ import annotations
 
@@ -7,9 +8,10 @@ import math
 import numpy as np
 import pytest
 import torch
-from dh_reference import dh_frames, dh_matrix
+from dh_reference import dh_fk, dh_frames, dh_matrix
 
 from ur10rl.kinematics import ROBOT_NAMES, load_kinematics, load_robot_model
+from ur10rl.kinematics.geometry import link_capsules
 from ur10rl.kinematics.urdf import LINKS, make_urdf
 
 pybullet = pytest.importorskip("pybullet")
@@ -116,3 +118,60 @@ def test_folded_elbow_collides():
         assert len(pybullet.getContactPoints(bodyA=body, bodyB=body, physicsClientId=client)) > 0
     finally:
         pybullet.disconnect(client)
+
+
+def _expected_shapes(model):
+    """(link, kind, radius, length, centre, axis) of every shape the URDF should hold, link frames, m."""
+    shapes = []
+    for link, caps in link_capsules(model).items():
+        spheres = []
+        for cap in caps:
+            p0, p1 = np.array(cap.p0), np.array(cap.p1)
+            if not cap.is_sphere:
+                length = float(np.linalg.norm(p1 - p0))
+                shapes.append((link, "Cylinder", cap.radius, length, (p0 + p1) / 2, (p1 - p0) / length))
+            for end in (p0,) if cap.is_sphere else (p0, p1):
+                if not any(np.allclose(end, c) and r == cap.radius for c, r in spheres):
+                    spheres.append((end, cap.radius))
+                    shapes.append((link, "Sphere", cap.radius, 0.0, end, None))
+    return shapes
+
+
+@pytest.mark.parametrize("robot", ROBOT_NAMES)
+@pytest.mark.parametrize("kind", ["COLLISION", "VISUAL"])
+def test_a_standard_urdf_parser_reads_every_shape(robot, kind):
+    """urdfdom (through Pinocchio) reads the chain and every capsule as a cylinder and end spheres.
+
+    urdfdom only logs a shape it cannot read (``<capsule>``) and drops it, so the test counts them.
+    """
+    model = load_robot_model(robot)
+    assert "<capsule" not in model.urdf.read_text(), "<capsule> is not in the URDF spec"
+    pin = pytest.importorskip("pinocchio")
+    pm = pin.buildModelFromUrdf(str(model.urdf))
+    assert [pm.names[i] for i in range(1, pm.njoints)] == list(model.joints)
+    geom = pin.buildGeomFromUrdf(pm, str(model.urdf), getattr(pin.GeometryType, kind))
+    want = _expected_shapes(model)
+    got = []
+    for obj in geom.geometryObjects:
+        shape, pose = obj.geometry, obj.placement  # placement: in the link frame (the parent joint's)
+        length = 2 * shape.halfLength if type(shape).__name__ == "Cylinder" else 0.0
+        got.append((pm.frames[obj.parentFrame].name, type(shape).__name__, shape.radius, length, pose))
+    assert len(got) == len(want), (len(got), len(want))
+    for link, name, radius, length, centre, axis in want:
+        match = [
+            g
+            for g in got
+            if g[:2] == (link, name)
+            and abs(g[2] - radius) < 1e-12
+            and abs(g[3] - length) < 1e-12
+            and np.allclose(g[4].translation, centre, atol=1e-12)
+            and (axis is None or np.allclose(g[4].rotation[:, 2], axis, atol=1e-12))
+        ]
+        assert len(match) == 1, (link, name, centre)
+    # the chain: tool0 from Pinocchio's model of the URDF vs the DH formula (base_link = Base turned by pi)
+    data = pm.createData()
+    for q in np.random.default_rng(5).uniform(model.q_min, model.q_max, size=(5, 6)):
+        pin.forwardKinematics(pm, data, q)
+        pin.updateFramePlacements(pm, data)
+        tool0 = data.oMf[pm.getFrameId("tool0")].homogeneous
+        assert np.allclose(np.diag([-1.0, -1.0, 1.0, 1.0]) @ tool0, dh_fk(q, robot), atol=1e-9)

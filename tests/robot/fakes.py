@@ -1,4 +1,5 @@
-"""An in-process robot for fast tests: joints integrate the held velocity, one period per ``wait_period``."""
+"""An in-process robot for fast tests: speedJ ramps as a UR controller does (``ur10rl.motion``), one
+controller cycle per ``wait_period``, in virtual time."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 import torch
 
 from ur10rl.kinematics import load_kinematics
+from ur10rl.motion import speedj_cycle
 from ur10rl.robot.base import GuardedRobot, RobotState
 from ur10rl.robot.pose import pose_from_matrix
 
@@ -25,6 +27,8 @@ class FakeRobot(GuardedRobot):
         self.corrupt: np.ndarray | None = None  # reported instead of q when set
         self.protective = False
         self.interrupt_at: float | None = None  # raise KeyboardInterrupt at this controller time
+        self.target = np.zeros(6)  # speedJ's command and acceleration (None: the servo's velocity jumps)
+        self.accel: float | None = None
 
     def state(self) -> RobotState:
         q = self.q.copy() if self.corrupt is None else self.corrupt.copy()
@@ -43,12 +47,12 @@ class FakeRobot(GuardedRobot):
 
     def _speed_j(self, qd, acceleration, time):
         self.sent.append(("speed", qd.copy()))
-        self.qd = qd.copy()
+        self.target, self.accel = qd.copy(), float(acceleration)
         return True
 
     def _servo_j(self, q, time, lookahead, gain):
         self.sent.append(("servo", q.copy()))
-        self.qd = (q - self.q) / self.period
+        self.qd, self.accel = (q - self.q) / self.period, None
         return True
 
     def _move_j(self, q, speed, acceleration):
@@ -57,7 +61,7 @@ class FakeRobot(GuardedRobot):
 
     def _stop(self, deceleration, mode):
         self.sent.append(("stop", np.zeros(6)))
-        self.qd = np.zeros(6)
+        self.qd, self.target, self.accel = np.zeros(6), np.zeros(6), None
 
     def _protective_stop(self):
         self.sent.append(("protective_stop", np.zeros(6)))
@@ -68,7 +72,13 @@ class FakeRobot(GuardedRobot):
         return self.time
 
     def wait_period(self, start):
-        self.q = self.q + self.qd * self.period
+        if self.accel is None:
+            self.q = self.q + self.qd * self.period
+        else:
+            t = torch.from_numpy
+            bound = t(np.minimum(self.accel, np.asarray(self.kin.model.qdd_max)))
+            q, qd = speedj_cycle(t(self.q), t(self.qd), t(self.target), bound, self.period)
+            self.q, self.qd = q.numpy(), qd.numpy()
         self.time += self.period
         if self.interrupt_at is not None and self.time >= self.interrupt_at:
             raise KeyboardInterrupt

@@ -129,3 +129,36 @@ def test_pybullet_backend_reaches_a_target_in_real_time():
         np.testing.assert_allclose(result.steps[0].q, start, atol=2e-3)
     assert result.outcome == Outcome.REACHED, result.reason
     assert result.monitor_events and all(e["response"] == "NORMAL" for e in result.monitor_events)
+
+
+def test_a_filtered_policy_whose_stop_cannot_be_seen_is_refused_before_any_motion():
+    class Opaque:
+        with_filter = True  # says it filters, but a stop would only be a zero command
+
+        def __call__(self, q, qd, target):
+            return torch.zeros(1, 6)
+
+    robot = FakeRobot()
+    with pytest.raises(ValueError, match="forward_with_info"):
+        run_episode(robot, Opaque(), _target(robot), dt=0.05)
+    assert robot.sent == []
+
+
+def test_the_measured_state_in_algorithm_5s_stop_region_stops_at_once():
+    # no filter (the runner's own per-cycle check is what is tested): driven into the elbow singularity
+    robot = FakeRobot()
+    robot.q[2] = 0.08  # elbow near stretched (s3 = 0)
+    result = run_episode(robot, constant([0.0, 0.0, -0.6, 0.0, 0.0, 0.0]), _target(robot), dt=0.05,
+                         safety_filter=None, timeout_s=5.0)  # fmt: skip
+    assert result.outcome == Outcome.EMERGENCY_STOP and "measured state" in result.reason
+    assert robot.halted is not None and robot.sent[-1][0] == "stop"
+    assert min(s.cycle_mu_min for s in result.steps) < 0.01  # recorded every controller cycle
+
+
+def test_the_robot_follows_speedj_and_the_filter_is_told_the_acceleration():
+    # the fake ramps at the acceleration sent; a slow ramp (0.5 rad/s^2, ur_rtde's default) still reaches
+    robot = FakeRobot()
+    result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05, acceleration=0.5, timeout_s=20.0)
+    assert result.outcome == Outcome.REACHED, result.reason
+    qd = result.arrays()["qd"]
+    assert float(np.abs(np.diff(qd, axis=0)).max()) <= 0.5 * 0.05 + 0.5 * robot.period + 1e-9

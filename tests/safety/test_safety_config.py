@@ -28,7 +28,7 @@ def test_hydra_composes_and_builds_the_filter(composed):
         and f.thresholds.mu_stop == 0.005
         and f.barrier_rate == composed.safety.filter.barrier.rate
     )
-    _, info = f(torch.zeros(2, 6), torch.zeros(2, 6))
+    _, info = f(torch.zeros(2, 6), torch.zeros(2, 6), torch.zeros(2, 6))
     assert bool(info["emergency_stop"].all())  # q = 0 is singular (s3 = s5 = 0)
     fuzzy = FuzzySafety.from_config(composed.safety.fuzzy)
     assert len(fuzzy.rule_ids) == 45
@@ -39,6 +39,17 @@ def test_interpolations_resolve_in_both_loaders(composed):
     via_hydra = as_config(composed.safety, SafetyConfig)
     assert standalone == via_hydra
     assert standalone.emergency.rate_stop_hz == standalone.emergency.rate_warning_hz
+
+
+def test_braking_margins_are_checked():
+    raw = OmegaConf.load(conf_dir() / "safety" / "default.yaml")
+    for bad, match in (
+        ({"mu_margin": 0.5}, "mu_margin"),
+        ({"scales": [1.0, 0.5]}, "scales"),
+        ({"speed_margin": 0.0}, "speed_margin"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            as_config(OmegaConf.merge(raw, {"filter": {"braking": bad}}), SafetyConfig)
 
 
 def test_bad_values_are_rejected():

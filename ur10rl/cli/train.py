@@ -145,13 +145,20 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
 
 
 def _held_out(cfg: TrainConfig, robot: str, actor) -> dict[str, float]:
-    """Episodes from the whole workspace on a seed the training never used (kinematic simulator)."""
+    """Episodes from the whole workspace on a seed the training never used (kinematic simulator), the
+    arms following speedJ at the robot's own acceleration (motion.acceleration, what a deployment
+    sends), the latency drawn per episode."""
     from dataclasses import replace
 
     from ur10rl.envs import make_env_from_config
+    from ur10rl.envs.config import MotionRanges
+    from ur10rl.kinematics import load_robot_model
     from ur10rl.rl.report import evaluate_policy
 
-    env_cfg = replace(cfg.env, name="kinematic", num_envs=cfg.eval_episodes, seed=cfg.eval_seed)
+    a = load_robot_model(robot).motion.acceleration
+    env_cfg = replace(
+        cfg.env, name="kinematic", num_envs=cfg.eval_episodes, seed=cfg.eval_seed, motion=MotionRanges([a, a])
+    )
     env = make_env_from_config(env_cfg, replace(cfg.task, curriculum_radius=None), robot, cfg.safety)
     try:
         return evaluate_policy(env, actor)

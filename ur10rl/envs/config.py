@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-__all__ = ["EnvConfig", "Plane", "RewardWeights", "ShapingDistance", "TaskConfig"]
+__all__ = ["EnvConfig", "MotionRanges", "Plane", "RewardWeights", "ShapingDistance", "TaskConfig"]
 
 
 class Plane(StrEnum):
@@ -75,6 +75,25 @@ class TaskConfig:
 
 
 @dataclass
+class MotionRanges:
+    """How each simulated arm follows its commands (the robot's ``motion``), drawn per arm at every
+    reset: speedJ's acceleration in rad/s^2, log-uniform over [lo, hi] ([a, a]: fixed), and the
+    latency in controller cycles, uniform over [lo, hi] (None: 0 to the robot's ``latency_cycles``,
+    what the safety filter allows for)."""
+
+    acceleration: list[float] = field(default_factory=lambda: [2.0, 10.0])
+    latency_cycles: list[int] | None = None
+
+    def validate(self) -> MotionRanges:
+        a, lat = list(self.acceleration), self.latency_cycles
+        if len(a) != 2 or not 0.0 < a[0] <= a[1]:
+            raise ValueError(f"env.motion.acceleration must be [lo, hi] with 0 < lo <= hi rad/s^2, got {a}")
+        if lat is not None and (len(lat) != 2 or not 0 <= lat[0] <= lat[1]):
+            raise ValueError(f"env.motion.latency_cycles must be [lo, hi] with 0 <= lo <= hi, got {lat}")
+        return self
+
+
+@dataclass
 class EnvConfig:
     """A simulator: ``kinematic`` (batched tensors) or ``pybullet`` (worlds in worker processes)."""
 
@@ -87,3 +106,4 @@ class EnvConfig:
     gui: bool = False  # PyBullet GUI (needs a display) instead of DIRECT
     device: str = "cpu"
     seed: int = 0
+    motion: MotionRanges = field(default_factory=MotionRanges)

@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 from ur10rl.envs.config import EnvConfig, TaskConfig
 from ur10rl.paths import conf_dir
 
-__all__ = ["ENV_NAMES", "compose_env_config", "make_env", "make_env_from_config"]
+__all__ = ["ENV_NAMES", "build_env", "compose_env_config", "make_env", "make_env_from_config"]
 
 ENV_NAMES = ("kinematic", "pybullet")
 
@@ -54,44 +54,51 @@ def compose_env_config(
 
 
 def _safety(safety: Any, robot: str, dt: float):
-    """(SafetyFilter, FuzzySafety) of a safety config (``conf/safety/default.yaml`` when None)."""
+    """(SafetyFilter, FuzzySafety) of a safety config (``conf/safety/default.yaml`` when None); the
+    filter predicts the env's own controller cycles (``timing="simulated"``)."""
     from ur10rl.safety import FuzzySafety, SafetyFilter
     from ur10rl.safety.config import load_safety_config
 
     cfg = load_safety_config() if safety is None else safety
-    return SafetyFilter.from_config(cfg, robot=robot, dt=dt), FuzzySafety.from_config(cfg.fuzzy)
+    return (
+        SafetyFilter.from_config(cfg, robot=robot, dt=dt, timing="simulated"),
+        FuzzySafety.from_config(cfg.fuzzy),
+    )
 
 
-def _build(
+def build_env(
     env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str, num_envs: int, seed: int, safety: Any = None,
     **sim: Any,
 ):  # fmt: skip
+    """One in-process env of ``num_envs`` arms (a kinematic batch, or one PyBullet world of them): what
+    a ParallelEnv worker builds, and what the evaluation runs. ``safety``: a ``SafetyConfig`` or None."""
     from ur10rl.kinematics import load_kinematics
 
     device = torch.device(env_cfg.device)
     kin = load_kinematics(robot, dtype=torch.float32, device=device)
     args = (kin, task_cfg, *_safety(safety, robot, task_cfg.dt))
+    common = {"num_envs": num_envs, "device": device, "seed": seed, "motion": env_cfg.motion}
     if env_cfg.name == "kinematic":
         from ur10rl.envs.kinematic import KinematicReachEnv
 
-        return KinematicReachEnv(*args, num_envs=num_envs, device=device, seed=seed)
+        return KinematicReachEnv(*args, **common)
     from ur10rl.envs.pybullet_env import PyBulletReachEnv
 
     return PyBulletReachEnv(
-        *args, num_envs=num_envs, device=device, seed=seed, physics_hz=env_cfg.physics_hz,
-        self_collision=env_cfg.self_collision, gui=env_cfg.gui, **sim,
+        *args, **common, physics_hz=env_cfg.physics_hz, self_collision=env_cfg.self_collision,
+        gui=env_cfg.gui, **sim,
     )  # fmt: skip
 
 
 def _pybullet_worker(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str, seed: int, safety: Any = None):
     torch.set_num_threads(1)
-    return _build(env_cfg, task_cfg, robot, env_cfg.arms_per_world, seed, safety)
+    return build_env(env_cfg, task_cfg, robot, env_cfg.arms_per_world, seed, safety)
 
 
 def make_env_from_config(env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str = "ur10", safety: Any = None):
     """Build the env a composed config describes; ``safety``: a ``SafetyConfig`` (None: the default)."""
     if env_cfg.name == "kinematic":
-        return _build(env_cfg, task_cfg, robot, env_cfg.num_envs, env_cfg.seed, safety)
+        return build_env(env_cfg, task_cfg, robot, env_cfg.num_envs, env_cfg.seed, safety)
     from torchrl.envs import ParallelEnv
 
     kwargs = [

@@ -1,10 +1,13 @@
 """PyBullet reach env: M arms in one DIRECT world per process, under TorchRL's ParallelEnv.
 
 Each arm is the project's URDF on a fixed base, placed ``ARM_SPACING`` m from its neighbours so arms
-never touch (the broadphase never even pairs them). Joints are velocity motors limited to the
-URDF's effort limits; each control period runs ``dt * physics_hz`` physics substeps. Self-collision
-is checked after every step. Metrics come from the kinematics engine on the measured q, through the
-same task code as the kinematic env.
+never touch (the broadphase never even pairs them), on one mounting plane z = 0. Joints are velocity
+motors limited to the URDF's effort limits. Every controller cycle of the period the controller's
+velocity set-point ramps toward the command as speedJ does (``ur10rl.motion.speedj_cycle``, each
+arm's acceleration and latency), the motors take it as their target, and ``physics_hz`` / control
+rate physics substeps run; the measured joint states of every cycle go to the task. Self-collision
+and contact with the mounting surface are checked after every period (``arm_contacts``). Metrics come
+from the kinematics engine on the measured q, through the same task code as the kinematic env.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ur10rl.envs.base import ReachEnv
+from ur10rl.envs.base import ReachEnv, SimStep
+from ur10rl.envs.collision import add_mounting_plane, arm_contacts
+from ur10rl.motion import speedj_cycle
 
 __all__ = ["ARM_SPACING", "PyBulletReachEnv", "save_gif"]
 
@@ -39,15 +44,19 @@ class PyBulletReachEnv(ReachEnv):
 
         super().__init__(*args, **kwargs)
         self._p = pybullet
-        substeps = self.task.dt * physics_hz
+        substeps = self.timing.cycle_s * physics_hz
         if abs(substeps - round(substeps)) > 1e-6 or round(substeps) < 1:
-            raise ValueError(f"dt * physics_hz must be a whole number of substeps, got {substeps}")
-        self.substeps = round(substeps)
+            raise ValueError(
+                "physics_hz must run a whole number of substeps per controller cycle of "
+                f"{self.timing.cycle_s} s, got {substeps}"
+            )
+        self.substeps = round(substeps)  # per controller cycle
         self.self_collision = self_collision
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         pybullet.setTimeStep(1.0 / physics_hz, physicsClientId=self.client)
         pybullet.setGravity(0.0, 0.0, GRAVITY, physicsClientId=self.client)
         flags = pybullet.URDF_USE_SELF_COLLISION | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
+        self.plane = add_mounting_plane(pybullet, self.client)
         model = self.kin.model
         n = self.batch_size[0]
         side = math.ceil(math.sqrt(n))
@@ -66,6 +75,7 @@ class PyBulletReachEnv(ReachEnv):
         }
         self.joints = [names[j] for j in model.joints]
         self.effort = list(model.effort)
+        self.setpoint = torch.zeros(n, 6, dtype=self.q.dtype)  # the controllers' velocity set-points
         for body in self.bodies:
             for j in range(-1, pybullet.getNumJoints(body, physicsClientId=self.client)):
                 pybullet.changeDynamics(
@@ -79,6 +89,7 @@ class PyBulletReachEnv(ReachEnv):
 
     def _sim_reset(self, idx: Tensor, q: Tensor) -> None:
         p, c = self._p, self.client
+        self.setpoint[idx.cpu()] = 0.0
         for i, qi in zip(idx.tolist(), q.detach().cpu().tolist(), strict=True):
             for j, angle in zip(self.joints, qi, strict=True):
                 p.resetJointState(self.bodies[i], j, angle, 0.0, physicsClientId=c)
@@ -87,27 +98,37 @@ class PyBulletReachEnv(ReachEnv):
                 forces=self.effort, physicsClientId=c,
             )  # fmt: skip
 
-    def _sim_step(self, qd_cmd: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        p, c = self._p, self.client
-        cmd = qd_cmd.detach().cpu().double().numpy()
-        for body, qd in zip(self.bodies, cmd, strict=True):
-            p.setJointMotorControlArray(
-                body, self.joints, p.VELOCITY_CONTROL, targetVelocities=qd.tolist(), forces=self.effort,
-                physicsClientId=c,
-            )  # fmt: skip
-        for _ in range(self.substeps):
-            p.stepSimulation(physicsClientId=c)
-        q = np.empty((len(self.bodies), 6))
-        qd = np.empty((len(self.bodies), 6))
-        collision = np.zeros(len(self.bodies), dtype=bool)
-        for i, body in enumerate(self.bodies):
-            states = p.getJointStates(body, self.joints, physicsClientId=c)
-            q[i] = [s[0] for s in states]
-            qd[i] = [s[1] for s in states]
-            if self.self_collision:
-                collision[i] = len(p.getContactPoints(bodyA=body, bodyB=body, physicsClientId=c)) > 0
+    def _sim_step(self, qd_cmd: Tensor) -> SimStep:
+        p, c, n = self._p, self.client, len(self.bodies)
+        cmd, prev = qd_cmd.detach().cpu().double(), self.qd_cmd.detach().cpu().double()
+        accel, late = self.joint_accel_bound().detach().cpu().double(), self.latency.cpu().unsqueeze(-1)
+        zero = torch.zeros_like(cmd)
+        setpoint = self.setpoint.double()
+        qs = np.empty((n, self.timing.cycles, 6))
+        qds = np.empty((n, self.timing.cycles, 6))
+        for k in range(self.timing.cycles):
+            target = torch.where(late > k, prev, cmd)
+            _, setpoint = speedj_cycle(zero, setpoint, target, accel, self.timing.cycle_s)
+            for body, v in zip(self.bodies, setpoint.numpy(), strict=True):
+                p.setJointMotorControlArray(
+                    body, self.joints, p.VELOCITY_CONTROL, targetVelocities=v.tolist(), forces=self.effort,
+                    physicsClientId=c,
+                )  # fmt: skip
+            for _ in range(self.substeps):
+                p.stepSimulation(physicsClientId=c)
+            for i, body in enumerate(self.bodies):
+                states = p.getJointStates(body, self.joints, physicsClientId=c)
+                qs[i, k] = [s[0] for s in states]
+                qds[i, k] = [s[1] for s in states]
+        self.setpoint = setpoint.to(self.setpoint.dtype)
+        collision = np.zeros(n, dtype=bool)
+        if self.self_collision:
+            for i, body in enumerate(self.bodies):
+                collision[i] = arm_contacts(p, c, body, self.plane)
         as_t = lambda a: torch.as_tensor(a, dtype=self.q.dtype, device=self.device)  # noqa: E731
-        return as_t(q), as_t(qd), torch.as_tensor(collision, device=self.device)
+        q = as_t(qs)
+        collided = torch.as_tensor(collision, device=self.device)
+        return SimStep(q, as_t(qds), collided, self.capsules.separations(q[:, -1]))
 
     def render_rgb(self, arm: int = 0, width: int = 320, height: int = 240) -> np.ndarray:
         """An RGB image (height, width, 3) uint8 of one arm and its target, by the TinyRenderer."""

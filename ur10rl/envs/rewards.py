@@ -56,11 +56,13 @@ def tcp_progress_delta(previous_distance: Tensor, distance: Tensor) -> Tensor:
     return previous_distance - distance
 
 
-def joint_limit_push(position_limited: Tensor) -> Tensor:
-    """P_limit (ours): 1 on a step where the safety filter held a joint at its position limit against
-    the command, (B,). The filter makes the limit impossible to pass, so an arm pinned there would
-    otherwise pay nothing but lost time (REFERENCE §5: the prototype's dominant failure)."""
-    return position_limited.to(torch.get_default_dtype())
+def joint_limit_push(held: Tensor) -> Tensor:
+    """P_limit (ours): 1 on a step where the safety filter held the arm against a joint limit or an
+    obstacle (itself, the mounting surface) against the command, (B,). The filter makes both
+    impossible to reach, so an arm pressed there would otherwise pay nothing but lost time (REFERENCE
+    §5: the prototype's dominant failure was a joint pinned at its limit; with the capsule model, a
+    wrist folded onto the forearm is the other)."""
+    return held.to(torch.get_default_dtype())
 
 
 def stop_indicator(emergency: Tensor, protective: Tensor, collision: Tensor) -> Tensor:

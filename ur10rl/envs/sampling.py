@@ -1,15 +1,14 @@
 """Start configurations and targets of the reach task (also the distribution evaluation reports on).
 
 Starts are uniform within the joint limits, kept only where Algorithm 5 says NORMAL, the TCP is
-at z >= ``min_tcp_height`` and (with a checker) the arm is free of self-collision. Targets are the
-TCP of another such configuration, at least ``min_target_distance`` from the start TCP and, with a
-curriculum radius r, within r of it (found by perturbing the start in joint space, so small radii
-cost no more than large ones). With a ``cells`` map (the default of the envs), the target
-configuration also lies in the start's singularity-free cell (``ur10rl.kinematics.cells``): a target
-only reachable through a singularity would end every safe episode in an Algorithm 5 stop or a
-timeout. With
-``plane="xz"`` both are turned about the base axis so their TCP lies at y = 0 (the paper's setting;
-turning q1 changes no singularity metric).
+at z >= ``min_tcp_height`` and (with a checker) the arm touches neither itself nor the surface it
+is mounted on. Targets are the TCP of another such configuration, at least ``min_target_distance``
+from the start TCP and, with a curriculum radius r, within r of it (found by perturbing the start in
+joint space, so small radii cost no more than large ones). With a ``cells`` map (the default of the
+envs), the target configuration also lies in the start's singularity-free cell
+(``ur10rl.kinematics.cells``): a target only reachable through a singularity would end every safe
+episode in an Algorithm 5 stop or a timeout. With ``plane="xz"`` both are turned about the base
+axis so their TCP lies at y = 0 (the paper's setting; turning q1 changes no singularity metric).
 """
 
 from __future__ import annotations
@@ -38,7 +37,8 @@ class ReachSampler:
         is_normal: Metrics -> (N,) bool, True where Algorithm 5 answers NORMAL at rest.
         min_tcp_height, min_target_distance: m.
         plane: None or "xz".
-        collision_free: q (N, 6) -> (N,) bool, True where the arm does not touch itself; None: no check.
+        collision_free: q (N, 6) -> (N,) bool, True where the arm touches neither itself nor the
+            mounting surface (``SelfCollisionChecker``); None: no check.
         cells: singularity-free cells of the arm; target configurations are drawn from the start's
             cell. None: from anywhere in the joint limits (targets a safe motion may not reach).
     """

@@ -115,6 +115,22 @@ class EvalConfig:
     plots: bool = True
     plot_episodes: int = 10  # episodes drawn per method
     trajectories: bool = True  # write trajectories_<method>.npz
+    # How the arms follow commands: speedJ's a in rad/s^2, sent to a robot, followed by the simulated
+    # arms, told to the policy's filter (null: robot.acceleration if set, else the robot's
+    # motion.acceleration, conf/robot); the simulators' latency in cycles (null: drawn per episode
+    # from 0 to the robot's latency_cycles).
+    acceleration: float | None = None
+    latency_cycles: int | None = None
+
+    def speedj_acceleration(self, robot: str) -> float:
+        """speedJ's acceleration (rad/s^2) this evaluation runs at (see ``acceleration``)."""
+        if self.acceleration is not None:
+            return float(self.acceleration)
+        if self.robot.acceleration is not None:
+            return float(self.robot.acceleration)
+        from ur10rl.kinematics import load_robot_model
+
+        return load_robot_model(robot).motion.acceleration
 
     def validate(self) -> EvalConfig:
         bad = []
@@ -132,6 +148,13 @@ class EvalConfig:
             bad.append("classical: max_speed, tcp_gain, max_tcp_speed, damping must be > 0, null_gain >= 0")
         if self.plot_episodes < 0:
             bad.append("plot_episodes must be >= 0")
+        a, ra = self.acceleration, self.robot.acceleration
+        if a is not None and not 0.0 < a < float("inf"):
+            bad.append(f"acceleration must be > 0 rad/s^2, got {a}")
+        if a is not None and ra is not None and a != ra:
+            bad.append(f"acceleration={a} and robot.acceleration={ra} disagree: give one")
+        if self.latency_cycles is not None and not 0 <= self.latency_cycles <= 10:
+            bad.append(f"latency_cycles must be in [0, 10], got {self.latency_cycles}")
         r = self.robot
         if self.backend != Backend.ursim and (r.host is not None or r.model is not None):
             bad.append(f"robot.host / robot.model apply to backend=ursim, not backend={self.backend}")

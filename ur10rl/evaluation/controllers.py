@@ -23,9 +23,17 @@ from torch import Tensor
 from ur10rl.evaluation.config import ClassicalConfig, ClassicalMode
 from ur10rl.kinematics import Kinematics
 
-__all__ = ["ClassicalPlanner", "Controller", "StepCommand", "from_module", "guarded"]
+__all__ = [
+    "ClassicalPlanner",
+    "Controller",
+    "Guarded",
+    "ModuleController",
+    "StepCommand",
+    "from_module",
+    "guarded",
+]
 
-Command = Callable[[Tensor, Tensor, Tensor], Tensor]  # (q, qd, target) -> qd (B, 6) rad/s
+Command = Callable[[Tensor, Tensor, Tensor, Tensor], Tensor]  # (q, qd, target, qd_prev) -> qd (B, 6) rad/s
 
 
 class StepCommand(NamedTuple):
@@ -34,8 +42,9 @@ class StepCommand(NamedTuple):
     Attributes:
         qd_policy: (B, 6) rad/s, what the method asked for.
         qd_cmd: (B, 6) rad/s, what the robot executes (after the filter, if it is on).
-        response: (B,) int64, Algorithm 5 on the predicted configuration (reported even when off).
-        emergency_stop: (B,) bool, the filter stopped the arm: the episode ends (the latch).
+        response: (B,) int64, Algorithm 5 on the predicted end of the period (reported even when off).
+        emergency_stop: (B,) bool, the filter stopped the arm (Algorithm 5 on the measured state, a
+            non-finite input): the episode ends (the latch).
     """
 
     qd_policy: Tensor
@@ -45,36 +54,76 @@ class StepCommand(NamedTuple):
 
 
 class Controller(Protocol):
-    """(q (B, 6) rad, qd (B, 6) rad/s, target (B, 3) m, Base frame) -> ``StepCommand``; float32."""
+    """(q (B, 6) rad, qd (B, 6) rad/s measured, target (B, 3) m, Base frame) -> ``StepCommand``;
+    float32. ``reset()`` starts new episodes (latches and previous commands cleared)."""
 
     def __call__(self, q: Tensor, qd: Tensor, target: Tensor) -> StepCommand: ...
 
+    def reset(self) -> None: ...
 
-def from_module(module) -> Controller:
-    """A controller from a ``DeployedPolicy`` or a loaded policy.pt (its ``forward_with_info``)."""
+
+class ModuleController:
+    """A ``DeployedPolicy`` or a loaded policy.pt as a ``Controller``: its ``forward_with_info`` with its
+    own latch and previous command; ``reset()`` before each batch of episodes; it is told speedJ's
+    ``acceleration`` (rad/s^2) the arms follow (None: leave the module's)."""
+
+    def __init__(self, module, acceleration: float | None = None) -> None:
+        self.module = module
+        if acceleration is not None:
+            module.set_acceleration(float(acceleration))
+
+    def reset(self) -> None:
+        self.module.reset()
 
     @torch.no_grad()
-    def step(q: Tensor, qd: Tensor, target: Tensor) -> StepCommand:
-        out = module.forward_with_info(q, qd, target)
+    def __call__(self, q: Tensor, qd: Tensor, target: Tensor) -> StepCommand:
+        out = self.module.forward_with_info(q, qd, target)
         return StepCommand(out["qd_policy"], out["qd_cmd"], out["response"], out["emergency_stop"])
 
-    return step
+
+def from_module(module, acceleration: float | None = None) -> ModuleController:
+    """A controller from a ``DeployedPolicy`` or a loaded policy.pt (its ``forward_with_info``)."""
+    return ModuleController(module, acceleration)
 
 
-def guarded(command: Command, safety_filter, enforce: bool = True) -> Controller:
-    """``command`` through ``safety_filter`` (stateless: explicit all-False latch); ``enforce=False``:
-    the command passes unchanged and the filter only reports Algorithm 5's response."""
+class Guarded:
+    """``command(q, qd, target, qd_prev)`` through ``safety_filter`` with a latch and the previous
+    command per row, told speedJ's ``acceleration``; ``enforce=False``: the command passes unchanged
+    and the filter only reports Algorithm 5's response (the no-safety ablation). ``reset()`` before
+    each batch."""
+
+    def __init__(
+        self, command: Command, safety_filter, enforce: bool = True, acceleration: float | None = None
+    ):
+        self.command, self.filter, self.enforce = command, safety_filter, enforce
+        self.acceleration = float(safety_filter.acceleration if acceleration is None else acceleration)
+        self.previous: Tensor | None = None
+        self.latched: Tensor | None = None
+
+    def reset(self) -> None:
+        self.previous = self.latched = None
 
     @torch.no_grad()
-    def step(q: Tensor, qd: Tensor, target: Tensor) -> StepCommand:
-        raw = command(q, qd, target)
-        no_latch = torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
-        safe, info = safety_filter(q, raw, no_latch)
-        if enforce:
+    def __call__(self, q: Tensor, qd: Tensor, target: Tensor) -> StepCommand:
+        n = q.shape[0]
+        if self.previous is None or self.previous.shape[0] != n:
+            self.previous = torch.zeros_like(q)
+            self.latched = torch.zeros(n, dtype=torch.bool, device=q.device)
+        raw = self.command(q, qd, target, self.previous.to(q.dtype))
+        accel = torch.full((n,), self.acceleration, dtype=q.dtype, device=q.device)
+        safe, info = self.filter(q, qd, raw, self.latched, accel, self.previous)
+        if self.enforce:
+            self.previous, self.latched = safe, info["emergency_stop"]
             return StepCommand(raw, safe, info["response"], info["emergency_stop"])
-        return StepCommand(raw, raw, info["response"], no_latch)
+        self.previous = raw
+        return StepCommand(raw, raw, info["response"], torch.zeros_like(self.latched))
 
-    return step
+
+def guarded(
+    command: Command, safety_filter, enforce: bool = True, acceleration: float | None = None
+) -> Guarded:
+    """``command`` through ``safety_filter`` (see ``Guarded``)."""
+    return Guarded(command, safety_filter, enforce, acceleration)
 
 
 class ClassicalPlanner:
@@ -125,7 +174,7 @@ class ClassicalPlanner:
                 self._solved[self._key(t)] = bool(ok)
 
     @torch.no_grad()
-    def __call__(self, q: Tensor, qd: Tensor, target: Tensor) -> Tensor:
+    def __call__(self, q: Tensor, qd: Tensor, target: Tensor, qd_prev: Tensor | None = None) -> Tensor:
         self._plan(q, target)
         qd_max = self.kin.qd_max.double().clamp(max=self.cfg.max_speed)
         qx = q.double()

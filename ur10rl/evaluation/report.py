@@ -30,14 +30,19 @@ def format_table(summaries: dict[str, dict]) -> str:
     add("final distance mean (m)", lambda s: _num(s["final_distance_m"]["mean"], ".4f"))
     add("final distance p95 (m)", lambda s: _num(s["final_distance_m"]["p95"], ".4f"))
     add("time to reach mean (s)", lambda s: _num(s["time_to_reach_s"]["mean"], ".2f"))
-    add("min mu on path: mean / worst", lambda s: f"{_num(s['min_mu']['mean'], '.4f')} / "
-                                                 f"{_num(s['min_mu']['worst'], '.4f')}")  # fmt: skip
+    add("min mu visited: mean / worst", lambda s: f"{_num(s['min_mu_visited']['mean'], '.4f')} / "
+                                                 f"{_num(s['min_mu_visited']['worst'], '.4f')}")  # fmt: skip
     add("max kappa on path: mean / worst", lambda s: f"{_num(s['max_kappa']['mean'], '.1f')} / "
                                                     f"{_num(s['max_kappa']['worst'], '.1f')}")  # fmt: skip
     add("emergency stops (enforced)", lambda s: str(s["emergency_stops"]))
-    add("episodes with an Alg. 5 stop call", lambda s: str(s["algorithm5_stop_episodes"]))
+    add("episodes in Alg. 5's stop region", lambda s: str(s["algorithm5_stop_episodes"]))
     add("protective stops / collisions", lambda s: f"{s['outcomes']['protective_stop']} / "
                                                   f"{s['outcomes']['collision']}")  # fmt: skip
+    add("joint pinned at a limit", lambda s: str(s["outcomes"]["limit_pinned"]))
+    add("closest joint to a limit (rad)", lambda s: _num(s["min_limit_gap_rad"]["worst"], ".3f"))
+    add("capsule contacts on states", lambda s: str(s["capsule_contact_episodes"]))
+    level = lambda s, k: _num(s["time_in_alg5_level_s"][k], ".2f")  # noqa: E731
+    add("time WARNING / CRITICAL (s/ep)", lambda s: f"{level(s, 'warning')} / {level(s, 'critical_warning')}")
     add("timeouts / no IK goal", lambda s: f"{s['outcomes']['timeout']} / {s['outcomes']['no_plan']}")
     if any(s["outcomes"]["aborted"] for s in summaries.values()):  # a robot backend's robot failed
         add("aborted (robot fault)", lambda s: str(s["outcomes"]["aborted"]))

@@ -22,6 +22,7 @@ marked.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
@@ -71,7 +72,7 @@ def backend_config(settings: Any, policy_robot: str):
             f"robot.model={model}, but the policy was trained for {policy_robot} (its kinematics are "
             f"inside it): evaluate a {model} policy, or point robot.host at a {policy_robot} controller"
         )
-    return replace(cfg, model=model).validate()
+    return replace(cfg, model=model).validate().resolved(model)
 
 
 def monitor_config(settings: Any):
@@ -84,7 +85,8 @@ def monitor_config(settings: Any):
 
 
 class RobotRunner:
-    """A connected ur_rtde robot as an ``EpisodeRunner``.
+    """A connected ur_rtde robot as an ``EpisodeRunner``. The controller does not report collisions
+    (``checks_contacts`` False): the evaluation judges the recorded states with the capsule model.
 
     Args:
         robot: a connected ``RTDERobot`` (or any ``Robot``); closed by ``close``.
@@ -100,6 +102,7 @@ class RobotRunner:
     def __init__(
         self, robot, task, thresholds, backend, monitor, out: str | Path, move=(1.05, 1.4, 60.0), unlock=False
     ):
+        self.checks_contacts = False
         self.robot, self.task, self.thresholds, self.unlock = robot, task, thresholds, bool(unlock)
         self.backend, self.monitor_cfg, self.out = backend, monitor, Path(out)
         self.move_speed, self.move_acceleration, self.move_timeout = (float(x) for x in move)
@@ -121,7 +124,9 @@ class RobotRunner:
         from ur10rl.robot.config import make_robot
         from ur10rl.safety.emergency import EmergencyThresholds
 
-        backend = backend_config(cfg.robot, subject.robot)
+        backend = replace(
+            backend_config(cfg.robot, subject.robot), acceleration=cfg.speedj_acceleration(subject.robot)
+        )
         monitor = monitor_config(cfg.monitor)
         thresholds = EmergencyThresholds.from_config(subject.safety.emergency)
         robot = make_robot(backend)
@@ -202,6 +207,8 @@ class RobotRunner:
             return EpisodeResult(RobotOutcome.ABORTED, reason, goal, self.dt, float(robot.period), 0.0)
 
         robot.set_speed_scale(1.0)
+        if hasattr(controller, "reset"):
+            controller.reset()  # a new episode: the policy's latch and previous command
         try:
             moved = robot.move_j(
                 start.double().numpy(), self.move_speed, self.move_acceleration, self.move_timeout
@@ -251,7 +258,7 @@ class RobotRunner:
                 servo_lookahead=b.servo_lookahead,
                 servo_gain=b.servo_gain,
                 thresholds=self.thresholds,
-            )
+            )  # the controller is not the policy module: run_episode sends speedJ at b.acceleration
         except EpisodeInterrupted as err:
             result = err.result
         except RuntimeError as err:  # ur_rtde or the policy failed; run_episode has stopped the robot
@@ -325,6 +332,11 @@ class RobotRunner:
         def rows(xs, width: int) -> Tensor:
             return torch.tensor(np.asarray(xs, dtype=np.float64).reshape(1, -1, width), dtype=torch.float32)
 
+        def cycles(name: str) -> Tensor:  # step t's motion: the cycles recorded with the reading after it
+            after = [getattr(s, name) for s in steps[1 : n + 1]]
+            after += [math.inf] * (n - len(after))
+            return torch.tensor([after], dtype=torch.float32).nan_to_num(math.inf).reshape(1, n)
+
         acted = steps[:n]
         scaled = [np.asarray(s.command) * s.speed_scale for s in acted]
         empty = np.zeros((0, 6))
@@ -352,4 +364,6 @@ class RobotRunner:
             dt=self.dt,
             tcp=rows(tcp, 3),
             details=[detail],
+            mu_min=cycles("cycle_mu_min"),
+            limit_gap=cycles("cycle_limit_gap"),
         )

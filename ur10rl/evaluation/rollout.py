@@ -22,10 +22,11 @@ class Outcome(IntEnum):
     TIMEOUT = 4
     NO_PLAN = 5  # the classical planner found no IK goal
     ABORTED = 6  # a robot backend lost the controller (link lost or stale, control program gone, Ctrl-C)
+    LIMIT_PINNED = 7  # timed out with a joint held at its position limit (``metrics.PIN_BAND_RAD``)
 
 
 _STATES = ("q", "qd", "tcp")
-_STEPS = ("qd_policy", "qd_cmd", "response", "emergency_stop")
+_STEPS = ("qd_policy", "qd_cmd", "response", "emergency_stop", "mu_min", "limit_gap", "executed_stop")
 
 
 @dataclass
@@ -43,6 +44,10 @@ class Rollout:
             ``actual_TCP_pose``; NaN where nothing was measured), or None: the metrics compute it
             from ``q`` with the kinematics (the simulators).
         details: one dict per episode (a robot backend's outcome, reason, final TCP, ...), or None.
+        mu_min, limit_gap: (M, T) what the arm went through during each step, judged every controller
+            cycle: the least mu (closed-form |det J|) and how close a joint came to its limit (rad,
+            negative past it); executed_stop: (M, T) bool, Algorithm 5 stopped on an executed state
+            (mu every cycle, kappa where measured). None where the backend did not record them.
     """
 
     q: Tensor
@@ -57,6 +62,9 @@ class Rollout:
     dt: float
     tcp: Tensor | None = None
     details: list[dict[str, Any]] | None = None
+    mu_min: Tensor | None = None
+    limit_gap: Tensor | None = None
+    executed_stop: Tensor | None = None
 
     @property
     def episodes(self) -> int:
@@ -83,7 +91,7 @@ class Rollout:
             if f.name == "details":
                 out[f.name] = None if any(x is None for x in xs) else [d for x in xs for d in x]
                 continue
-            if f.name == "tcp" and any(x is None for x in xs):
+            if f.name in ("tcp", "mu_min", "limit_gap", "executed_stop") and any(x is None for x in xs):
                 out[f.name] = None
                 continue
             if f.name in _STATES:

@@ -17,11 +17,12 @@ import torch
 from ur10rl.evaluation.config import Backend, EvalConfig, Preset
 from ur10rl.evaluation.controllers import ClassicalPlanner, Controller, from_module, guarded
 from ur10rl.evaluation.episodes import read_pairs, sample_pairs
-from ur10rl.evaluation.metrics import derive, summarize
+from ur10rl.evaluation.metrics import derive, judge_executed, summarize
 from ur10rl.evaluation.report import format_table, plot_methods, save_trajectories
 from ur10rl.evaluation.robot_runner import EpisodesAborted
 from ur10rl.evaluation.rollout import Outcome, Rollout
 from ur10rl.evaluation.runners import BACKENDS, EnvRunner
+from ur10rl.kinematics.collision import CapsuleCollision
 
 __all__ = ["EvaluationAborted", "Subject", "evaluate", "load_subject"]
 
@@ -99,18 +100,20 @@ def _controllers(
     from ur10rl.safety import SafetyFilter
 
     safety_filter = SafetyFilter.from_config(subject.safety, robot=subject.robot, dt=subject.task.dt)
+    accel = cfg.speedj_acceleration(subject.robot)
     module = subject.module
+    module.set_acceleration(accel)  # what the arms are sent: the observation and the built-in filter
     if bool(module.with_filter):
         methods: dict[str, Controller] = {"policy": from_module(module)}
     else:  # a bare export: the evaluation supplies the run's filter
-        methods = {"policy": guarded(module, safety_filter, enforce=True)}
+        methods = {"policy": guarded(module.policy_command, safety_filter, True, accel)}
 
     if "no_safety" in cfg.baselines:  # the policy's own command: its built-in filter is not run
-        methods["no_safety"] = guarded(module.policy_command, safety_filter, enforce=False)
+        methods["no_safety"] = guarded(module.policy_command, safety_filter, False, accel)
     planner = None
     if "classical" in cfg.baselines:
         planner = ClassicalPlanner(kin64, cfg.classical, subject.task.dt)
-        methods["classical"] = guarded(planner, safety_filter, enforce=True)
+        methods["classical"] = guarded(planner, safety_filter, True, accel)
     return methods, planner
 
 
@@ -134,7 +137,7 @@ def _pairs(cfg: EvalConfig, subject: Subject, kin64) -> tuple[torch.Tensor, torc
         if cfg.episodes is not None:
             starts, targets = starts[: cfg.episodes], targets[: cfg.episodes]
         return starts, targets
-    sampler = EnvRunner("kinematic", subject.task, subject.robot, subject.safety, {}, cfg.seed)
+    sampler = EnvRunner("kinematic", subject.task, subject.robot, subject.safety, {}, cfg.seed)  # draws only
     env = sampler.make_env(cfg.episodes or SAMPLED_EPISODES)
     try:
         return sample_pairs(env, cfg.episodes or SAMPLED_EPISODES)
@@ -196,6 +199,7 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
     starts, targets = _pairs(cfg, subject, kin64)
     methods, planner = _controllers(cfg, subject, kin64)
     fuzzy = FuzzySafety.from_config(subject.safety.fuzzy, dtype=torch.float64)
+    capsules = CapsuleCollision(kin64.model).to(torch.float64)
     out = Path(out)
     runner = BACKENDS[str(cfg.backend)].from_eval(cfg, subject, out)  # a robot connects (and is checked) here
     results, summaries, files, details = {}, {}, {}, {}
@@ -216,7 +220,10 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
             if name == "classical" and planner is not None and planner.planned is not None:
                 unplanned = ~planner.planned_for(rollout.targets) & (rollout.outcome == int(Outcome.TIMEOUT))
                 rollout.outcome = torch.where(unplanned, int(Outcome.NO_PLAN), rollout.outcome)
-            derived = derive(rollout, kin64, fuzzy)
+            derived = derive(rollout, kin64, fuzzy, capsules)
+            rollout.outcome = judge_executed(
+                rollout, derived, contacts=not getattr(runner, "checks_contacts", True)
+            )
             results[name], summaries[name] = (rollout, derived), summarize(rollout, derived)
             if rollout.details is not None:
                 details[name] = rollout.details

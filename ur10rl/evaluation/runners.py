@@ -7,10 +7,12 @@ dataset) is computed from the recorded joint states (and a robot's own TCP readi
 every backend.
 
 ``EnvRunner`` (kinematic, pybullet) runs the reach env in this process (kinematic tensors or one
-PyBullet world of M arms) with its own filter switched to pass-through: the controller has already
-filtered (or deliberately not) the command. Episodes end at the first of: emergency stop (from the
-controller's filter), collision, protective stop (a joint past its limit), success (within the task
-tolerance), the horizon. ``RobotRunner`` (ursim, ``robot_runner``) runs one episode per row with
+PyBullet world of M arms, ``envs.build_env``) with its own filter switched to pass-through: the
+controller has already filtered (or deliberately not) the command. The arms follow speedJ at the
+evaluation's fixed acceleration (``acceleration``) with a latency drawn per episode. Episodes end at
+the first of: emergency stop (the controller's filter, or Algorithm 5 on a state the arm went
+through), collision, protective stop (a joint past its limit), success (within the task tolerance),
+the horizon. ``RobotRunner`` (ursim, ``robot_runner``) runs one episode per row with
 B = 1 on a ur_rtde controller through ``ur10rl.robot.run_episode`` and joins them with
 ``Rollout.stack``.
 """
@@ -26,6 +28,7 @@ from torch import Tensor
 from ur10rl.evaluation.controllers import Controller
 from ur10rl.evaluation.robot_runner import RobotRunner
 from ur10rl.evaluation.rollout import Outcome, Rollout
+from ur10rl.safety import Response
 
 __all__ = ["BACKENDS", "EnvRunner", "EpisodeRunner", "Outcome", "RobotRunner", "Rollout"]
 
@@ -52,40 +55,49 @@ class EnvRunner:
         backend: "kinematic" or "pybullet".
         task: the run's ``TaskConfig``; robot: robot name; safety: the run's ``SafetyConfig``.
         env: the run's env settings (physics_hz, self_collision for PyBullet), a mapping.
-        seed: env seed (used only by sampling).
+        seed: env seed (sampling, the latency draw).
+        acceleration: speedJ's a (rad/s^2) every arm follows; None: the robot's ``motion.acceleration``.
+        latency_cycles: the latency of every arm; None: drawn per episode from 0 to the robot's.
     """
 
     def __init__(
-        self, backend: str, task, robot: str, safety, env: dict[str, Any] | None = None, seed: int = 0
-    ):
+        self, backend: str, task, robot: str, safety, env: dict[str, Any] | None = None, seed: int = 0,
+        acceleration: float | None = None, latency_cycles: int | None = None,
+    ):  # fmt: skip
+        from ur10rl.kinematics import load_robot_model
+
         self.backend, self.task, self.robot, self.safety = backend, task, robot, safety
         self.env_settings, self.seed = dict(env or {}), seed
         self.dt = float(task.dt)
+        motion = load_robot_model(robot).motion
+        self.acceleration = motion.acceleration if acceleration is None else float(acceleration)
+        lat = (0, motion.latency_cycles) if latency_cycles is None else (int(latency_cycles),) * 2
+        self.latency_cycles = lat
 
     @classmethod
     def from_eval(cls, cfg, subject, out=None) -> EnvRunner:
         """For ``ur10rl-eval``: the backend of ``cfg`` (an ``EvalConfig``) with the run's settings."""
-        return cls(str(cfg.backend), subject.task, subject.robot, subject.safety, subject.env, cfg.seed)
+        return cls(
+            str(cfg.backend), subject.task, subject.robot, subject.safety, subject.env, cfg.seed,
+            cfg.speedj_acceleration(subject.robot), cfg.latency_cycles,
+        )  # fmt: skip
 
     def close(self) -> None:
         """Nothing to release: each ``run`` builds and closes its own env."""
 
     def make_env(self, n: int):
-        """An in-process ``ReachEnv`` of n arms (the caller closes it)."""
-        from ur10rl.kinematics import load_kinematics
-        from ur10rl.safety import FuzzySafety, SafetyFilter
+        """An in-process ``ReachEnv`` of n arms at the runner's acceleration (the caller closes it)."""
+        from omegaconf import OmegaConf
 
-        kin = load_kinematics(self.robot, dtype=torch.float32)
-        args = (kin, self.task, SafetyFilter.from_config(self.safety, robot=self.robot, dt=self.dt),
-                FuzzySafety.from_config(self.safety.fuzzy))  # fmt: skip
-        if self.backend == "kinematic":
-            from ur10rl.envs.kinematic import KinematicReachEnv
+        from ur10rl.envs.config import EnvConfig
+        from ur10rl.envs.factory import build_env
 
-            return KinematicReachEnv(*args, num_envs=n, seed=self.seed)
-        from ur10rl.envs.pybullet_env import PyBulletReachEnv
-
-        sim = {k: self.env_settings[k] for k in ("physics_hz", "self_collision") if k in self.env_settings}
-        return PyBulletReachEnv(*args, num_envs=n, seed=self.seed, **sim)
+        known = {k: v for k, v in self.env_settings.items() if k in ("physics_hz", "self_collision")}
+        env_cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EnvConfig), known))
+        env_cfg.name = self.backend
+        env = build_env(env_cfg, self.task, self.robot, n, self.seed, self.safety)
+        env.set_motion((self.acceleration, self.acceleration), self.latency_cycles)
+        return env
 
     @torch.no_grad()
     def run(self, controller: Controller, starts: Tensor, targets: Tensor, name: str = "") -> Rollout:
@@ -95,6 +107,8 @@ class EnvRunner:
             env.set_safety_filter(False)  # the controller filters (or, for the ablation, does not)
             env.set_evaluation_set(starts, targets)
             env.reset()
+            if hasattr(controller, "reset"):
+                controller.reset()
             return self._episodes(env, controller, targets)
         finally:
             env.close()
@@ -107,6 +121,8 @@ class EnvRunner:
         asked = torch.zeros_like(cmd)
         response = torch.zeros(m, horizon, dtype=torch.long)
         stops = torch.zeros(m, horizon, dtype=torch.bool)
+        mu_min, gap = torch.zeros(m, horizon), torch.zeros(m, horizon)
+        executed = torch.zeros(m, horizon, dtype=torch.bool)
         q[:, 0], qd[:, 0] = env.q.float(), env.qd.float()
         alive = torch.ones(m, dtype=torch.bool)
         outcome = torch.full((m,), int(Outcome.TIMEOUT), dtype=torch.long)
@@ -119,9 +135,11 @@ class EnvRunner:
             asked[:, t], cmd[:, t] = step.qd_policy.float(), step.qd_cmd.float()
             response[:, t], stops[:, t] = step.response, step.emergency_stop
             q[:, t + 1], qd[:, t + 1] = env.q.float(), env.qd.float()
+            mu_min[:, t], gap[:, t] = info["mu_min"].float().cpu(), info["limit_gap"].float().cpu()
+            executed[:, t] = info["executed_response"].cpu() == int(Response.EMERGENCY_STOP)
             # first that applies, as the env orders them: a stop is never a success
             ends = [
-                (Outcome.EMERGENCY_STOP, step.emergency_stop),
+                (Outcome.EMERGENCY_STOP, step.emergency_stop.cpu() | info["emergency_stop"].cpu()),
                 (Outcome.COLLISION, info["collision"]),
                 (Outcome.PROTECTIVE_STOP, info["protective_stop"]),
                 (Outcome.SUCCESS, info["success"]),
@@ -139,6 +157,7 @@ class EnvRunner:
         return Rollout(
             q[:, : steps + 1], qd[:, : steps + 1], asked[:, :steps], cmd[:, :steps], response[:, :steps],
             stops[:, :steps], targets.float().cpu(), length, outcome, self.dt,
+            mu_min=mu_min[:, :steps], limit_gap=gap[:, :steps], executed_stop=executed[:, :steps],
         )  # fmt: skip
 
 

@@ -1,14 +1,17 @@
 """``export_run``: checkpoint -> policy.pt (TorchScript), policy.pt2 (torch.export), policy.onnx, policy.json.
 
-Every file holds the same ``DeployedPolicy`` (``module.py``): ``qd_cmd = policy(q, qd, target)``.
+Every file holds the same ``DeployedPolicy`` (``module.py``). policy.pt (TorchScript) keeps the
+emergency-stop latch and the previous command inside (``qd_cmd = policy(q, qd, target)``,
+``reset()``); policy.pt2 and policy.onnx hold no state, so they are ``ExplicitState``:
+``qd_cmd, latched, current_response = program(q, qd, target, latched, qd_prev)`` (policy.json says how).
 Files are written into a temporary folder beside the destination and moved into place only once all
 of them are written, so a failure leaves nothing half-written.
 
 Batch sizes. TorchScript keeps the kinematics' solver switch (LAPACK ``eigvalsh`` below
 ``POLY_MIN_BATCH`` rows, the characteristic polynomial from there on), so it takes any batch and
-matches the eager policy row for row. torch.export cannot keep a branch on the batch size: policy.pt2
-is traced on the ``eigvalsh`` path for 1 <= B < POLY_MIN_BATCH. ONNX has no eigenvalue operator:
-policy.onnx uses the characteristic-polynomial solver for 1 <= B <= the fuzzy layer's chunk.
+matches the eager policy row for row. torch.export cannot keep a branch on the batch size (and the
+safety filter evaluates several predicted states per row), and ONNX has no eigenvalue operator: both
+use the characteristic-polynomial solver everywhere, for 1 <= B <= ``EXPLICIT_MAX_BATCH``.
 """
 
 from __future__ import annotations
@@ -24,10 +27,16 @@ import torch
 
 from ur10rl.export.load import TrainedPolicy, load_trained_policy
 from ur10rl.export.metadata import policy_metadata
+from ur10rl.export.module import ExplicitState
 
 __all__ = ["FORMATS", "export_policy", "export_run", "onnx_available"]
 
 FORMATS = ("pt", "pt2", "onnx")
+INPUT_NAMES = ("q", "qd", "target", "latched", "qd_prev")  # policy.pt2 / policy.onnx
+OUTPUT_NAMES = ("qd_cmd", "latched_out", "current_response")
+#: The largest batch of policy.pt2 and policy.onnx: tracing fixes the filter's batched passes (several
+#: predicted states per row, chunked capsule and fuzzy passes) for batches up to this.
+EXPLICIT_MAX_BATCH = 255
 FILES = {"pt": "policy.pt", "pt2": "policy.pt2", "onnx": "policy.onnx", "json": "policy.json"}
 
 
@@ -38,10 +47,12 @@ def onnx_available() -> bool:
     return all(importlib.util.find_spec(name) is not None for name in ("onnx", "onnxscript"))
 
 
-def _example(batch: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Tracing inputs: a regular configuration at rest, a target ahead (B > 1: no size-1 specialization)."""
+def _example(batch: int = 2) -> tuple[torch.Tensor, ...]:
+    """Tracing inputs of ``ExplicitState``: a regular configuration at rest, a target ahead, no latch,
+    no previous command (B > 1: no size-1 specialization)."""
     q = torch.tensor([[0.0, -1.0, 1.5, -2.0, -1.5, 0.0]]).expand(batch, 6).contiguous()
-    return q, torch.zeros(batch, 6), torch.tensor([[0.5, 0.3, 0.4]]).expand(batch, 3).contiguous()
+    target = torch.tensor([[0.5, 0.3, 0.4]]).expand(batch, 3).contiguous()
+    return q, torch.zeros(batch, 6), target, torch.zeros(batch, dtype=torch.bool), torch.zeros(batch, 6)
 
 
 def _write_torchscript(module: torch.nn.Module, path: Path) -> None:
@@ -51,12 +62,13 @@ def _write_torchscript(module: torch.nn.Module, path: Path) -> None:
 
 def _batch_dims(max_batch: int) -> tuple[dict[int, Any], ...]:
     batch = torch.export.Dim("batch", min=1, max=max_batch)
-    return ({0: batch}, {0: batch}, {0: batch})
+    return tuple({0: batch} for _ in range(5))
 
 
-def _write_torch_export(module: torch.nn.Module, path: Path, max_batch: int) -> None:
-    program = torch.export.export(module, _example(), dynamic_shapes=_batch_dims(max_batch))
-    torch.export.save(program, str(path))
+def _program(module: torch.nn.Module, max_batch: int) -> torch.export.ExportedProgram:
+    """The ``ExplicitState`` program of policy.pt2 and policy.onnx (traced once for both)."""
+    poly = ExplicitState(_polynomial_solver(module))
+    return torch.export.export(poly, _example(), dynamic_shapes=_batch_dims(max_batch))
 
 
 def _onnx_cummax(x, dim: int):
@@ -90,12 +102,10 @@ def _polynomial_solver(module: torch.nn.Module) -> torch.nn.Module:
     return module
 
 
-def _write_onnx(module: torch.nn.Module, path: Path, max_batch: int) -> None:
-    poly = _polynomial_solver(module)
-    program = torch.export.export(poly, _example(), dynamic_shapes=_batch_dims(max_batch))
+def _write_onnx(program: torch.export.ExportedProgram, path: Path) -> None:
     # optimize=False: onnxruntime optimizes the graph itself when it loads it, and the export is 2x faster
     torch.onnx.export(
-        program, _example(), str(path), input_names=["q", "qd", "target"], output_names=["qd_cmd"],
+        program, _example(), str(path), input_names=list(INPUT_NAMES), output_names=list(OUTPUT_NAMES),
         dynamo=True, external_data=False, optimize=False, verbose=False,
         custom_translation_table={torch.ops.aten.cummax.default: _onnx_cummax},
     )  # fmt: skip
@@ -118,8 +128,6 @@ def export_policy(
     Raises:
         ValueError: an unknown format, or "onnx" asked for without the ``onnx`` extra.
     """
-    from ur10rl.kinematics.metrics import POLY_MIN_BATCH
-
     wanted = tuple(formats) if formats is not None else FORMATS
     unknown = sorted(set(wanted) - set(FORMATS))
     if unknown:
@@ -129,19 +137,20 @@ def export_policy(
             raise ValueError("format onnx needs the onnx extra: pip install 'ur10rl[onnx]'")
         wanted = tuple(f for f in wanted if f != "onnx")
     module = trained.deployed(with_filter)
-    limits = {"pt": None, "pt2": POLY_MIN_BATCH - 1, "onnx": int(module.fuzzy.chunk)}
+    limits = {"pt": None, "pt2": EXPLICIT_MAX_BATCH, "onnx": EXPLICIT_MAX_BATCH}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out))
     try:
+        program = _program(module, EXPLICIT_MAX_BATCH) if {"pt2", "onnx"} & set(wanted) else None
         for fmt in wanted:
             path = staging / FILES[fmt]
             if fmt == "pt":
                 _write_torchscript(module, path)
             elif fmt == "pt2":
-                _write_torch_export(module, path, limits["pt2"])
+                torch.export.save(program, str(path))
             else:
-                _write_onnx(module, path, limits["onnx"])
+                _write_onnx(program, path)
         meta = policy_metadata(trained, with_filter, {f: (FILES[f], limits[f]) for f in wanted})
         (staging / FILES["json"]).write_text(json.dumps(meta, indent=2) + "\n")
         written = {}

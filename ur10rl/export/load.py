@@ -73,20 +73,25 @@ class TrainedPolicy:
         return dataclasses.asdict(self.safety)
 
     def safety_filter(self):
-        """The env's ``SafetyFilter``: the run's safety config, the task's control period."""
+        """The run's ``SafetyFilter`` in front of a robot: the run's safety config, the task's policy
+        period in whole controller cycles (``timing="deployed"``)."""
         from ur10rl.safety import SafetyFilter
 
-        return SafetyFilter.from_config(self.safety, robot=self.robot, dt=self.dt)
+        return SafetyFilter.from_config(self.safety, robot=self.robot, dt=self.dt, timing="deployed")
 
-    def deployed(self, with_filter: bool = True) -> DeployedPolicy:
-        """The policy as one module (eval mode, float32, CPU), with the env's safety filter or without."""
+    def deployed(self, with_filter: bool = True, acceleration: float | None = None) -> DeployedPolicy:
+        """The policy as one module (eval mode, float32, CPU), with its safety filter or without;
+        ``acceleration``: speedJ's a (rad/s^2) the robot is sent (None: the robot's ``motion``)."""
         from ur10rl.kinematics import load_kinematics
+        from ur10rl.kinematics.collision import CapsuleCollision
         from ur10rl.safety import FuzzySafety
 
         kin = load_kinematics(self.robot, dtype=torch.float32)
         fuzzy = FuzzySafety.from_config(self.safety.fuzzy)
         safety = self.safety_filter() if with_filter else None
-        module = DeployedPolicy(kin, fuzzy, actor_network(self.actor), safety)
+        accel = kin.model.motion.acceleration if acceleration is None else float(acceleration)
+        capsules = CapsuleCollision(kin.model).float()
+        module = DeployedPolicy(kin, fuzzy, actor_network(self.actor), safety, accel, capsules)
         return module.eval().requires_grad_(False)
 
 

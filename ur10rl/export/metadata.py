@@ -14,10 +14,18 @@ __all__ = ["SCHEMA", "policy_metadata"]
 
 SCHEMA = "ur10rl-policy/1"
 FRAME = "UR controller Base frame (= DH base frame; RTDE actual_TCP_pose, URScript 'base'), tool0"
-LATCH = (
-    "stateless: an emergency stop zeroes the command of that call only; the caller must stop the robot "
-    "and keep it stopped until an operator releases it (policy.pt: forward_with_info()['emergency_stop'])"
-)
+LATCH = {
+    "pt": (
+        "inside the module, per row: after an emergency stop (Algorithm 5 on the measured state, or a "
+        "non-finite input) every call returns zeros and forward_with_info()['emergency_stop'] stays True "
+        "until reset() (reset(mask) for some rows); call reset() at each episode's start"
+    ),
+    "explicit": (
+        "explicit input and output: pass latched (B,) bool all False and qd_prev (B, 6) zeros at an "
+        "episode's start, then feed the returned latched_out and qd_cmd back as latched and qd_prev; "
+        "a row with latched True gets zeros until the caller resets it (an operator's release)"
+    ),
+}
 
 
 def _version(name: str) -> str | None:
@@ -43,6 +51,7 @@ def policy_metadata(
     from ur10rl.kinematics import load_robot_model
 
     model = load_robot_model(trained.robot)
+    split = model.motion.deployed(trained.dt)
     offset, layout = 0, []
     for name, size in OBSERVATION_LAYOUT:
         layout.append({"name": name, "offset": offset, "size": size})
@@ -59,6 +68,16 @@ def policy_metadata(
         "output": {"qd_cmd": {"shape": ["B", 6], "dtype": "float32", "unit": "rad/s", "hold_s": trained.dt}},
         "deterministic": True,
         "safety_filter": {"included": with_filter, "latch": LATCH, "config": trained.safety_dict()},
+        "motion": {  # what the filter assumes: the robot must be sent speedJ(qd_cmd, acceleration)
+            "model": "speedJ: velocity ramps to the command at the acceleration bound (ur10rl.motion)",
+            "acceleration_rad_s2": model.motion.acceleration,
+            "set_acceleration": "policy.pt: set_acceleration(a) when the robot is sent another a",
+            "joint_acceleration_limits_rad_s2": list(model.qdd_max),
+            "control_hz": model.motion.control_hz,
+            "latency_cycles": model.motion.latency_cycles,
+            "period_cycles": split.cycles,
+            "period_s": trained.dt,
+        },
         "robot": {
             "name": model.name,
             "controller": model.controller,
@@ -74,7 +93,15 @@ def policy_metadata(
         "task": dict(task),  # the run's TaskConfig: ur10rl-eval policy= draws the same kind of pairs
         "observation": {"size": OBSERVATION_SIZE, "layout": layout},
         "files": {
-            fmt: {"file": name, "batch": {"min": 1, "max": limit}} for fmt, (name, limit) in files.items()
+            fmt: {
+                "file": name,
+                "batch": {"min": 1, "max": limit},
+                "latch": LATCH["pt"] if fmt == "pt" else LATCH["explicit"],
+                "signature": "qd_cmd = policy(q, qd, target)"
+                if fmt == "pt"
+                else "qd_cmd, latched_out, current_response = program(q, qd, target, latched, qd_prev)",
+            }
+            for fmt, (name, limit) in files.items()
         },
         "versions": {
             "ur10rl": _version("ur10rl"),

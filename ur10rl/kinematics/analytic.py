@@ -149,6 +149,17 @@ class URAnalytic(nn.Module):
         return self._plane(mono, trig)[1].abs().reshape(q.shape[:-1])
 
     @torch.jit.export
+    def det_factors(self, q: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """sin q3, sin q5 and the shoulder factor g = a2 c2 + a3 c23 + d5 s234 (m), each (*B,).
+
+        det J = a2 a3 s3 s5 g: five sines and cosines per configuration, no Jacobian, so cheap enough
+        to judge every controller cycle and every predicted state; the signs name the cell.
+        """
+        q2, q23 = q[..., 1], q[..., 1] + q[..., 2]
+        g = self.a2 * torch.cos(q2) + self.a3 * torch.cos(q23) + self.d5 * torch.sin(q23 + q[..., 3])
+        return torch.sin(q[..., 2]), torch.sin(q[..., 4]), g
+
+    @torch.jit.export
     def manipulability_and_grad(self, q: Tensor) -> tuple[Tensor, Tensor]:
         """|det J| (*B,) and its gradient d|det J|/dq (*B, 6), in closed form (no autograd).
 

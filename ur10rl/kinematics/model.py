@@ -12,6 +12,7 @@ from typing import Any
 
 import yaml
 
+from ur10rl.motion import CommandFollowing
 from ur10rl.paths import asset_path, conf_dir
 
 __all__ = ["ROBOT_NAMES", "RobotModel", "load_robot_model"]
@@ -34,7 +35,8 @@ def _vec(raw: dict[str, Any], key: str, where: str, n: int = NUM_JOINTS) -> tupl
 
 @dataclass(frozen=True)
 class RobotModel:
-    """A UR arm described by standard DH parameters (m, rad) and its joint limits.
+    """A UR arm described by standard DH parameters (m, rad), its joint limits and how its controller
+    follows a speedJ command (``motion``).
 
     Frames: the DH base frame is the UR controller Base frame (RTDE ``actual_TCP_pose``).
     """
@@ -51,6 +53,7 @@ class RobotModel:
     qd_max: tuple[float, ...]
     qdd_max: tuple[float, ...]
     effort: tuple[float, ...]
+    motion: CommandFollowing
     inertial: dict[str, dict[str, Any]] = field(repr=False)
     geometry: dict[str, float] = field(repr=False)
     poses: dict[str, tuple[float, ...]] = field(repr=False)
@@ -58,7 +61,7 @@ class RobotModel:
     @classmethod
     def from_dict(cls, raw: dict[str, Any], where: str = "robot") -> RobotModel:
         """Validate and build a model from a parsed ``conf/robot/*.yaml``."""
-        for key in ("name", "urdf", "dh", "limits", "joints"):
+        for key in ("name", "urdf", "dh", "limits", "joints", "motion"):
             if key not in raw:
                 raise ValueError(f"{where}: missing '{key}'")
         dh, lim = raw["dh"], raw["limits"]
@@ -75,6 +78,7 @@ class RobotModel:
             qd_max=_vec(lim, "qd_max", f"{where}.limits"),
             qdd_max=_vec(lim, "qdd_max", f"{where}.limits"),
             effort=_vec(lim, "effort", f"{where}.limits"),
+            motion=CommandFollowing.from_dict(raw["motion"], f"{where}.motion"),
             inertial=dict(raw.get("inertial", {})),
             geometry={k: float(v) for k, v in raw.get("geometry", {}).items()},
             poses={k: _vec(raw.get("poses", {}), k, f"{where}.poses") for k in raw.get("poses", {})},

@@ -4,7 +4,10 @@ Joint origins come from the standard DH parameters regrouped as
 ``Rz(q_i) · [Tx(a_i) Rx(alpha_i) Tz(d_{i+1})] · Rz(q_{i+1})`` (Rz and Tz commute), so every
 joint turns about its own z axis and the link frames are ur_description's. ``base`` (the controller
 Base frame) is the root of the chain, a child of ``base_link`` turned by pi about z; ``tool0`` is the
-flange. Geometry is primitive (capsules and cylinders), inertias are those of solid cylinders.
+flange. The collision and visual geometry is the capsules of ``geometry.py``, each written as
+standard URDF: a ``<cylinder>`` along its segment and a ``<sphere>`` at either end (one sphere where
+the segment is a point), since ``<capsule>`` is not in the URDF spec (urdfdom, ROS and Pinocchio
+reject it). Inertias are those of solid cylinders.
 """
 
 from __future__ import annotations
@@ -12,11 +15,12 @@ from __future__ import annotations
 import math
 from xml.sax.saxutils import quoteattr
 
+from ur10rl.kinematics.geometry import MOVING_LINKS, Capsule, link_capsules
 from ur10rl.kinematics.model import RobotModel
 
 __all__ = ["LINKS", "make_urdf"]
 
-LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+LINKS = MOVING_LINKS
 # Frame-only links get a negligible inertial: PyBullet gives links without one a mass of 1 kg.
 _FRAME_INERTIAL = (
     '<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/>'
@@ -50,15 +54,24 @@ def _segment(
     return mid, [0.0, pitch, yaw], length
 
 
-def _shapes(shapes: list[tuple[str, tuple, tuple, float]]) -> str:
+def _shapes(capsules: tuple[Capsule, ...]) -> str:
+    """Visual and collision elements of a link's capsules: a cylinder and two end spheres each.
+
+    A sphere that two capsules of the link share (a tube's end where a housing starts) is written once.
+    """
     out = []
-    for kind, p0, p1, radius in shapes:
-        mid, rpy, length = _segment(p0, p1)
-        if kind == "capsule":
-            geom = f'<capsule radius="{_num(radius)}" length="{_num(length)}"/>'
-        else:
-            geom = f'<cylinder radius="{_num(radius)}" length="{_num(length)}"/>'
-        origin = f'<origin xyz="{_vec(mid)}" rpy="{_vec(rpy)}"/>'
+    parts: list[tuple[str, str]] = []
+    for cap in capsules:
+        if not cap.is_sphere:
+            mid, rpy, length = _segment(cap.p0, cap.p1)
+            cylinder = f'<cylinder radius="{_num(cap.radius)}" length="{_num(length)}"/>'
+            parts.append((f'<origin xyz="{_vec(mid)}" rpy="{_vec(rpy)}"/>', cylinder))
+        sphere = f'<sphere radius="{_num(cap.radius)}"/>'
+        for end in (cap.p0,) if cap.is_sphere else (cap.p0, cap.p1):
+            part = (f'<origin xyz="{_vec(end)}" rpy="0.0 0.0 0.0"/>', sphere)
+            if part not in parts:
+                parts.append(part)
+    for origin, geom in parts:
         out.append(f'    <visual>{origin}<geometry>{geom}</geometry><material name="ur_grey"/></visual>')
         out.append(f"    <collision>{origin}<geometry>{geom}</geometry></collision>")
     return "\n".join(out)
@@ -78,40 +91,9 @@ def _inertial(mass: float, com: list[float], radius: float, length: float, axis:
     )
 
 
-def _link_geometry(m: RobotModel) -> list[list[tuple[str, tuple, tuple, float]]]:
-    """Collision/visual primitives of the base and the six moving links, in their link frames."""
-    g = m.geometry
-    d1, a2, a3, d4, d5, d6 = m.d[0], m.a[1], m.a[2], m.d[3], m.d[4], m.d[5]
-    r_sh, r_ua, r_fa, r_w = (
-        g["shoulder_radius"],
-        g["upper_arm_radius"],
-        g["forearm_radius"],
-        g["wrist_radius"],
-    )
-    z_ua, z_fa = g["upper_arm_offset"], g["forearm_offset"]
-    return [
-        # base column up to 1 cm below the shoulder housing (the pan joint turns between them)
-        [("cylinder", (0, 0, 0), (0, 0, d1 - r_sh - 0.01), g["base_radius"])],
-        # shoulder: the pan housing about z; the joint-2 axis is the link's -y
-        [
-            ("cylinder", (0, 0, -r_sh), (0, 0, r_sh), r_sh),
-            ("cylinder", (0, 0, 0), (0, -(z_ua - r_ua), 0), r_sh),
-        ],
-        # upper arm: tube along x to the elbow, offset along the joint axis (z)
-        [("capsule", (0, 0, z_ua), (a2, 0, z_ua), r_ua), ("cylinder", (a2, 0, z_fa), (a2, 0, z_ua), r_ua)],
-        # forearm: tube to wrist 1, then the housing out to the wrist-1 axis offset d4
-        [("capsule", (0, 0, z_fa), (a3, 0, z_fa), r_fa), ("cylinder", (a3, 0, z_fa), (a3, 0, d4 - r_w), r_w)],
-        # wrist 1 and 2: housings from the joint out along the link to the next joint's axis
-        [("cylinder", (0, 0, 0), (0, -(d5 - r_w), 0), r_w)],
-        [("cylinder", (0, 0, 0), (0, d6 - 0.02, 0), r_w)],
-        # wrist 3: the flange disc behind tool0
-        [("cylinder", (0, 0, -0.02), (0, 0, 0), r_w)],
-    ]
-
-
 def make_urdf(m: RobotModel) -> str:
     """The URDF text of a UR arm (deterministic: the committed assets must equal this output)."""
-    geom = _link_geometry(m)
+    capsules = link_capsules(m)
     # joint origins: Tx(a_{i-1}) Rx(alpha_{i-1}) Tz(d_i), with a_0 = alpha_0 = 0
     origins = []
     for i in range(6):
@@ -129,7 +111,7 @@ def make_urdf(m: RobotModel) -> str:
         _inertial(
             m.inertial["base"]["mass"], m.inertial["base"]["com"], m.geometry["base_radius"], m.d[0], 2
         ),
-        _shapes(geom[0]),
+        _shapes(capsules["base_link"]),
         "  </link>",
         f'  <link name="base">{_FRAME_INERTIAL}</link>',
         '  <joint name="base_link-base_fixed_joint" type="fixed">',
@@ -141,11 +123,11 @@ def make_urdf(m: RobotModel) -> str:
     parent = "base"
     for i, link in enumerate(LINKS):
         inert = m.inertial[_INERTIAL_KEYS[i]]
-        radius = geom[i + 1][0][3]
+        radius = capsules[link][0].radius  # the link's main tube or housing
         lines += [
             f'  <link name="{link}">',
             _inertial(inert["mass"], inert["com"], radius, lengths[i], axes[i]),
-            _shapes(geom[i + 1]),
+            _shapes(capsules[link]),
             "  </link>",
             f'  <joint name="{m.joints[i]}" type="revolute">',
             f'    <parent link="{parent}"/><child link="{link}"/>',

@@ -107,7 +107,10 @@ class PPOTrainer:
         good = self._state()
         with torch.no_grad():
             self.gae(batch)
-        flat = batch.reshape(-1)
+        # only what the loss reads: indexing a minibatch copies every key, and "info" has ~30 of them
+        k = self.loss.tensor_keys
+        needed = [k.sample_log_prob, k.action, "observation", k.advantage, k.value_target, k.value]
+        flat = batch.select(*needed, strict=False).reshape(-1)
         size = flat.shape[0] // cfg.minibatches
         sums: dict[str, float] = {}
         steps = 0

@@ -31,14 +31,16 @@ BACKENDS = ("ursim", "pybullet")
 @dataclass
 class BackendConfig:
     """A robot backend. Fields a backend does not use stay None (``ursim``: host, power_on,
-    stop_script_on_close; ``pybullet``: substeps, gui). Units: Hz, rad/s^2, s."""
+    stop_script_on_close; ``pybullet``: substeps, gui). Units: Hz, rad/s^2, s. ``acceleration``
+    (speedJ's a) and ``deceleration`` (speedStop / stopJ), None: the robot's ``motion.acceleration``
+    (conf/robot), which the safety filter assumes; ``resolved`` fills them in."""
 
     name: str
     model: str | None
     control_hz: float | None
     mode: str
-    acceleration: float
-    deceleration: float
+    acceleration: float | None
+    deceleration: float | None
     servo_lookahead: float
     servo_gain: float
     stale_timeout_s: float
@@ -54,13 +56,27 @@ class BackendConfig:
         if self.mode not in ("speed", "servo"):
             raise ValueError(f"backend.mode must be 'speed' or 'servo', got {self.mode!r}")
         for key in ("acceleration", "deceleration", "servo_lookahead", "servo_gain", "stale_timeout_s"):
-            if not getattr(self, key) > 0.0:
-                raise ValueError(f"backend.{key} must be > 0, got {getattr(self, key)}")
+            value = getattr(self, key)
+            if key in ("acceleration", "deceleration") and value is None:
+                continue
+            if not value > 0.0:
+                raise ValueError(f"backend.{key} must be > 0, got {value}")
         if self.control_hz is not None and not self.control_hz > 0.0:
             raise ValueError(f"backend.control_hz must be > 0 Hz or null, got {self.control_hz}")
         if self.name == "ursim" and not self.host:
             raise ValueError("backend.host must name the controller (e.g. 127.0.0.1)")
         return self
+
+    def resolved(self, model: str) -> BackendConfig:
+        """This config with ``acceleration`` and ``deceleration`` filled in from the robot's motion."""
+        from ur10rl.kinematics import load_robot_model
+
+        a = load_robot_model(self.model or model).motion.acceleration
+        return replace(
+            self,
+            acceleration=a if self.acceleration is None else self.acceleration,
+            deceleration=a if self.deceleration is None else self.deceleration,
+        )
 
 
 @dataclass
@@ -106,8 +122,8 @@ def make_robot(backend: BackendConfig | Any = "ursim", model: str | None = None,
     unknown = set(overrides) - {f.name for f in fields(BackendConfig)}
     if unknown:
         raise ValueError(f"unknown backend settings {sorted(unknown)}")
-    cfg = replace(cfg, **overrides).validate()
-    arm = cfg.model or model or "ur10"
+    arm = overrides.get("model") or cfg.model or model or "ur10"
+    cfg = replace(cfg, **overrides).validate().resolved(arm)
     if cfg.name == "ursim":
         from ur10rl.robot.rtde_backend import RTDERobot
 
@@ -125,7 +141,7 @@ def make_robot(backend: BackendConfig | Any = "ursim", model: str | None = None,
     return PyBulletRobot(
         arm,
         gui=bool(cfg.gui),
-        control_hz=cfg.control_hz or 125.0,
+        control_hz=cfg.control_hz,
         substeps=cfg.substeps or 4,
         stale_timeout_s=cfg.stale_timeout_s,
         deceleration=cfg.deceleration,

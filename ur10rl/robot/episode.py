@@ -4,13 +4,21 @@
     result.outcome, result.reason, result.final_distance, result.to_dict()["steps"][0]
 
 The loop runs at the controller rate on ``robot.init_period()`` / ``robot.wait_period()`` and sends the
-held command every cycle; the policy runs every ``dt`` of controller time, its command passes the
-``SafetyFilter`` (limits, Algorithm 5 on the predicted state, singularity barrier), and is held until
-the next step. A policy is any callable ``qd_cmd = policy(q, qd, target)`` on float32 tensors q (1, 6)
-rad, qd (1, 6) rad/s, target (1, 3) m in the Base frame, returning (1, 6) rad/s: an exported
-TorchScript policy or a plain function. An evaluation controller that filters itself may return an
-object with ``qd_cmd`` (executed as is), ``qd_policy`` and ``emergency_stop`` instead (pass
-``safety_filter=None`` then).
+held command every cycle (speedJ at ``acceleration``); the policy runs every ``dt`` of controller time,
+its command passes the ``SafetyFilter`` (Algorithm 5 on the measured state, limits, the barrier, the
+braking-aware check, told the acceleration sent and the previous command) and is held until the
+next step. A policy is one of:
+
+* an exported policy with its filter inside (``torch.jit.load("policy.pt")``, a ``DeployedPolicy``):
+  its ``forward_with_info`` is called and its ``emergency_stop`` flag ends the episode; it is
+  ``reset()`` at the start and told ``set_acceleration(acceleration)``; no second filter is added.
+  A policy that says it filters (``with_filter``) but has no ``forward_with_info`` is refused: its
+  stop would look like "hold still";
+* any callable ``qd_cmd = policy(q, qd, target)`` on float32 tensors q (1, 6) rad, qd (1, 6) rad/s,
+  target (1, 3) m in the Base frame, returning (1, 6) rad/s (a bare export, a plain function): the
+  ``safety_filter`` (default: ``SafetyFilter.default``) filters it;
+* an evaluation controller that filters itself, returning an object with ``qd_cmd`` (executed as is),
+  ``qd_policy`` and ``emergency_stop`` (pass ``safety_filter=None`` then).
 
 Outcomes: ``reached`` (TCP, from the robot's own ``actual_TCP_pose``, within ``tolerance`` of the
 target), ``timeout``, ``emergency_stop`` (the monitor, the filter, bad joint data, a non-finite command,
@@ -59,6 +67,9 @@ class StepRecord:
         policy_command: (6,) the policy's output; command: (6,) after the safety filter, held until the
             next step (the robot applies its speed scale on top: ``speed_scale``).
         mu, kappa, sigma_min: metrics of the measured q; response: Algorithm 5 on (q, qd).
+        cycle_mu_min, cycle_limit_gap: over every controller cycle since the previous step (this one
+            included): the least mu (closed-form |det J|) and the least distance of a joint to its
+            limit (rad).
     """
 
     t: float
@@ -74,6 +85,36 @@ class StepRecord:
     kappa: float
     sigma_min: float
     response: str
+    cycle_mu_min: float = float("nan")
+    cycle_limit_gap: float = float("nan")
+
+
+class _CycleJudge:
+    """Algorithm 5 on every controller cycle's measured state (mu in closed form and speed; kappa is
+    judged at the policy steps), and the least mu and limit gap since the last ``take``."""
+
+    def __init__(self, kin, thresholds: EmergencyThresholds) -> None:
+        self.kin, self.th = kin, thresholds
+        self.a2a3 = abs(kin.model.a[1] * kin.model.a[2])
+        self.q_min, self.q_max = kin.q_min.numpy(), kin.q_max.numpy()
+        self.mu_min, self.gap = float("inf"), float("inf")
+
+    def see(self, q: np.ndarray, qd: np.ndarray) -> str | None:
+        """Record one cycle; the reason for an emergency stop, or None."""
+        s3, s5, g = self.kin.module.det_factors(torch.from_numpy(q))
+        mu = self.a2a3 * abs(float(s3 * s5 * g))
+        speed = float(np.max(np.abs(qd)))
+        self.mu_min = min(self.mu_min, mu)
+        self.gap = min(self.gap, float(np.min(np.minimum(q - self.q_min, self.q_max - q))))
+        th = self.th
+        if mu < th.mu_stop or (mu < th.mu_critical and speed > th.qd_stop):
+            return f"Algorithm 5 on the measured state: mu {mu:.4f} at max |qd| {speed:.2f} rad/s"
+        return None
+
+    def take(self) -> tuple[float, float]:
+        out = (self.mu_min, self.gap)
+        self.mu_min, self.gap = float("inf"), float("inf")
+        return out
 
 
 @dataclass
@@ -128,32 +169,64 @@ def _as_command(out: Any) -> np.ndarray:
     return np.asarray(out, dtype=np.float64).reshape(-1)
 
 
+def _check_policy(policy: Policy) -> bool:
+    """True where the policy filters itself and reports its stops (``forward_with_info``).
+
+    Raises:
+        ValueError: a policy that says it filters but whose stop the runner cannot see.
+    """
+    sees = hasattr(policy, "forward_with_info")
+    if bool(getattr(policy, "with_filter", False)) and not sees:
+        raise ValueError(
+            "the policy filters its own commands (with_filter) but has no forward_with_info(): its "
+            "emergency stop would look like 'hold still'; export it with ur10rl-export (policy.pt)"
+        )
+    return sees and bool(getattr(policy, "with_filter", False))
+
+
 def _decide(
-    policy: Policy, filt: SafetyFilter | None, q: np.ndarray, qd: np.ndarray, goal: torch.Tensor
+    policy: Policy,
+    self_filtered: bool,
+    filt: SafetyFilter | None,
+    q: np.ndarray,
+    qd: np.ndarray,
+    goal: torch.Tensor,
+    previous: np.ndarray,
+    acceleration: float,
 ) -> tuple[np.ndarray, np.ndarray, str | None]:
     """One policy step: (policy command, command to hold, emergency-stop reason or None), (6,) rad/s."""
-    out = policy(
+    args = (
         torch.as_tensor(q, dtype=torch.float32).reshape(1, 6),
         torch.as_tensor(qd, dtype=torch.float32).reshape(1, 6),
         goal,
     )
     zero = np.zeros(6)
-    if hasattr(out, "qd_cmd"):  # an evaluation controller's StepCommand: filtered already, its own latch
-        raw = _as_command(getattr(out, "qd_policy", out.qd_cmd))
-        command = _as_command(out.qd_cmd)
-        if bool(torch.as_tensor(getattr(out, "emergency_stop", False)).any()):
-            return raw, zero, "the controller's safety filter stopped the arm"
+    if self_filtered:  # an exported policy: its own filter and latch
+        info = policy.forward_with_info(*args)
+        raw, command = _as_command(info["qd_policy"]), _as_command(info["qd_cmd"])
+        if bool(torch.as_tensor(info["emergency_stop"]).any()):
+            return raw, zero, "the policy's safety filter: Algorithm 5 emergency stop (latched until reset)"
     else:
-        raw = command = _as_command(out)
+        out = policy(*args)
+        if hasattr(out, "qd_cmd"):  # an evaluation controller's StepCommand: filtered already, its own latch
+            raw = _as_command(getattr(out, "qd_policy", out.qd_cmd))
+            command = _as_command(out.qd_cmd)
+            if bool(torch.as_tensor(getattr(out, "emergency_stop", False)).any()):
+                return raw, zero, "the controller's safety filter stopped the arm"
+        else:
+            raw = command = _as_command(out)
     for name, v in (("policy", raw), ("filtered", command)):
         if v.shape != (6,) or not np.all(np.isfinite(v)):
             recorded = raw if raw.shape == (6,) else zero
             return recorded, zero, f"{name} command is non-finite or malformed: {v.tolist()}"
     if filt is not None:
-        safe, info = filt(torch.from_numpy(q).reshape(1, 6), torch.from_numpy(command).reshape(1, 6))
+        t = lambda x: torch.from_numpy(np.asarray(x, dtype=np.float64)).reshape(1, 6)  # noqa: E731
+        safe, info = filt(
+            t(q), t(qd), t(command), None, torch.tensor([acceleration], dtype=torch.float64), t(previous)
+        )
         command = safe.reshape(6).numpy()
         if bool(info["emergency_stop"].reshape(-1)[0]):
-            return raw, zero, "safety filter: Algorithm 5 emergency stop on the predicted configuration"
+            return raw, zero, "safety filter: Algorithm 5 emergency stop on the measured state"
     return raw, command, None
 
 
@@ -166,7 +239,7 @@ def run_episode(
     timeout_s: float = 10.0,
     monitor: SafetyMonitor | None = None,
     safety_filter: SafetyFilter | str | None = "default",
-    acceleration: float = 4.0,
+    acceleration: float | None = None,
     mode: str = "speed",
     servo_lookahead: float = 0.1,
     servo_gain: float = 300.0,
@@ -186,8 +259,10 @@ def run_episode(
         timeout_s: wall-clock limit, s.
         monitor: a ``SafetyMonitor`` on the same robot; started here (and stopped at the end) unless
             already running. None runs without one (the filter and the runner's own checks remain).
-        safety_filter: "default" for ``SafetyFilter.default(robot.model, dt)``, a filter, or None.
-        acceleration: speedJ acceleration, rad/s^2.
+        safety_filter: "default" for ``SafetyFilter.default(robot.model, dt)`` (none for a policy that
+            filters itself), a filter, or None.
+        acceleration: speedJ acceleration, rad/s^2 (the filters assume it); None: the robot's
+            ``motion.acceleration`` (conf/robot).
         mode: "speed" (speedJ the held velocity each cycle) or "servo" (servoJ to the integrated target).
         thresholds: Algorithm 5's numbers for the per-step records; None loads the default config.
         start: (6,) rad; the arm first moves there (moveJ at ``move_speed`` rad/s, ``move_acceleration``
@@ -196,6 +271,9 @@ def run_episode(
     Returns:
         ``EpisodeResult``. Raises ``EpisodeInterrupted`` on Ctrl-C (after stopping the robot); other
         exceptions of the policy propagate, after the stop.
+
+    Raises:
+        ValueError: bad settings, or a filtered policy whose stops cannot be seen (before any motion).
     """
     if mode not in ("speed", "servo"):
         raise ValueError(f"mode must be 'speed' or 'servo', got {mode!r}")
@@ -205,9 +283,19 @@ def run_episode(
     th = thresholds or EmergencyThresholds.default()
     kin = load_kinematics(robot.model, dtype=torch.float64)
     q_min, q_max = kin.q_min.numpy(), kin.q_max.numpy()
-    filt = SafetyFilter.default(robot.model, dt=dt) if safety_filter == "default" else safety_filter
+    accel = kin.model.motion.acceleration if acceleration is None else float(acceleration)
+    self_filtered = _check_policy(policy)
+    if safety_filter == "default":
+        filt = None if self_filtered else SafetyFilter.default(robot.model, dt=dt)
+    else:
+        filt = safety_filter
     if filt is not None:
         filt.reset()
+    if hasattr(policy, "reset"):
+        policy.reset()
+    if hasattr(policy, "set_acceleration"):
+        policy.set_acceleration(accel)
+    judge = _CycleJudge(kin, th)
     goal_t = torch.as_tensor(goal, dtype=torch.float32).reshape(1, 3)
     result = EpisodeResult(Outcome.ABORTED, None, goal.tolist(), float(dt), float(robot.period), 0.0)
     started_monitor = monitor is not None and not monitor.running
@@ -261,17 +349,28 @@ def run_episode(
                 if not s.program_running:
                     end(Outcome.ABORTED, "the controller program that takes commands stopped", halt=True)
                     break
-                if next_step is None or s.timestamp >= next_step - 0.5 * robot.period:
+                executed_stop = judge.see(s.q, s.qd)
+                if executed_stop is not None:
+                    end(Outcome.EMERGENCY_STOP, executed_stop, halt=True)
+                if (
+                    executed_stop is not None
+                    or next_step is None
+                    or s.timestamp >= next_step - 0.5 * robot.period
+                ):
                     next_step = (s.timestamp if next_step is None else next_step) + dt
                     distance = float(np.linalg.norm(s.tcp_pose[:3] - goal))
                     m = kin.metrics(torch.from_numpy(s.q))
                     mu, kappa, smin = (float(x) for x in m)
                     r = emergency_response(m.manipulability, m.condition_number, torch.from_numpy(s.qd), th)
-                    reached = distance <= tolerance
+                    reached = distance <= tolerance and executed_stop is None
                     late = time.monotonic() - t0 > timeout_s
+                    held = command  # in effect until this step's command acts (the latency)
                     raw, command, stop = np.zeros(6), np.zeros(6), None
-                    if not reached and not late:
-                        raw, command, stop = _decide(policy, filt, s.q, s.qd, goal_t)
+                    cycle_mu, cycle_gap = judge.take()
+                    if not reached and not late and executed_stop is None:
+                        raw, command, stop = _decide(
+                            policy, self_filtered, filt, s.q, s.qd, goal_t, held, accel
+                        )
                         if stop is not None:
                             end(Outcome.EMERGENCY_STOP, stop, halt=True)
                     result.steps.append(
@@ -289,6 +388,8 @@ def run_episode(
                             kappa=kappa,
                             sigma_min=smin,
                             response=Response(int(r.response)).name,
+                            cycle_mu_min=cycle_mu,
+                            cycle_limit_gap=cycle_gap,
                         )
                     )
                     if result.reason is not None:
@@ -303,7 +404,7 @@ def run_episode(
                         )
                         break
                 if mode == "speed":
-                    robot.speed_j(command, acceleration, robot.period)
+                    robot.speed_j(command, accel, robot.period)
                 else:
                     scale = float(getattr(robot, "speed_scale", 1.0))  # the monitor's, as speed_j applies it
                     q_servo = (s.q if q_servo is None else q_servo) + command * scale * robot.period

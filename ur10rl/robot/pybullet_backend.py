@@ -2,10 +2,12 @@
 
 A background thread steps the world at ``control_hz`` (``substeps`` physics steps each) against the wall
 clock, so the episode loop and the safety monitor see a robot that moves on its own time like a real
-one. Commands behave like the controller's: ``speed_j`` ramps each joint's velocity motor toward the
-set-point at the commanded acceleration (capped by ``qdd_max``), ``servo_j`` tracks a joint target,
-``stop`` ramps to rest. The arm's Base frame is the world frame (the body is turned by pi, as in the
-reach envs); the TCP pose is tool0 by the project's kinematics on the measured joints.
+one. Commands behave like the controller's: ``speed_j`` ramps the velocity set-point of the joint
+motors toward the command as speedJ does (``ur10rl.motion.speedj_cycle``: the leading joint at the
+commanded acceleration, the others in proportion, each within ``qdd_max``), ``stop`` is the same ramp
+to rest, ``servo_j`` tracks a joint target. The arm's Base frame is the world frame (the body is
+turned by pi, as in the reach envs); the TCP pose is tool0 by the project's kinematics on the measured
+joints.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 import torch
 
 from ur10rl.kinematics import load_kinematics
+from ur10rl.motion import speedj_cycle
 from ur10rl.robot.base import GuardedRobot, RobotState
 from ur10rl.robot.pose import pose_from_matrix
 
@@ -34,7 +37,7 @@ class PyBulletRobot(GuardedRobot):
         model: "ur10" or "ur10e".
         gui: open the PyBullet GUI (needs a display).
         q0: initial joint positions (6,) rad; None uses the model's ``ready`` pose.
-        control_hz: the simulated controller's rate (125 Hz like CB3).
+        control_hz: the simulated controller's rate; None: the robot's ``motion.control_hz``.
         substeps: physics steps per control period.
         stale_timeout_s: watchdog limit on the age of the latest step.
         deceleration: joint deceleration of ``stop``, rad/s^2.
@@ -45,21 +48,21 @@ class PyBulletRobot(GuardedRobot):
         model: str = "ur10",
         gui: bool = False,
         q0: np.ndarray | None = None,
-        control_hz: float = 125.0,
+        control_hz: float | None = None,
         substeps: int = 4,
         stale_timeout_s: float = 0.25,
-        deceleration: float = 4.0,
+        deceleration: float | None = None,
     ) -> None:
         import pybullet
 
         super().__init__()
         self._p = pybullet
         self.model = model
-        self.period = 1.0 / control_hz
-        self.stale_timeout_s = stale_timeout_s
-        self.default_deceleration = deceleration
         self.kin = load_kinematics(model, dtype=torch.float64)
         m = self.kin.model
+        self.period = 1.0 / (m.motion.control_hz if control_hz is None else control_hz)
+        self.stale_timeout_s = stale_timeout_s
+        self.default_deceleration = m.motion.acceleration if deceleration is None else deceleration
         self._qd_max, self._qdd_max = np.array(m.qd_max), np.array(m.qdd_max)
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         p, c = pybullet, self.client
@@ -104,7 +107,12 @@ class PyBulletRobot(GuardedRobot):
             want = np.zeros(6)
         want = np.clip(want, -self._qd_max, self._qd_max)
         accel = self._qdd_max if s["acceleration"] <= 0.0 else np.minimum(self._qdd_max, s["acceleration"])
-        self._qd_cmd = self._qd_cmd + np.clip(want - self._qd_cmd, -accel * dt, accel * dt)
+        if s["mode"] in ("speed", "idle"):  # speedJ and its stop: the synchronous ramp of ur10rl.motion
+            t = torch.from_numpy
+            _, ramp = speedj_cycle(t(np.zeros(6)), t(self._qd_cmd), t(want), t(np.asarray(accel, float)), dt)
+            self._qd_cmd = ramp.numpy()
+        else:
+            self._qd_cmd = self._qd_cmd + np.clip(want - self._qd_cmd, -accel * dt, accel * dt)
         p.setJointMotorControlArray(
             self.body,
             self.joints,

@@ -17,6 +17,7 @@ from ur10rl.safety.rules import CLASSES
 
 __all__ = [
     "BarrierConfig",
+    "BrakingConfig",
     "EmergencyConfig",
     "FilterConfig",
     "FuzzyConfig",
@@ -78,19 +79,60 @@ class BarrierConfig:
 
 
 @dataclass
+class BrakingConfig:
+    """The braking-aware check (``SafetyFilter`` step 7): follow a command for a period, then brake.
+
+    Units: rad (``limit_margin``), m (``clearance``); ``mu_margin`` and ``critical_margin`` are factors
+    >= 1 on Algorithm 5's thresholds, ``speed_margin`` a factor in (0, 1] on qd_stop.
+    """
+
+    enabled: bool
+    limit_margin: float
+    mu_margin: float
+    critical_margin: float
+    speed_margin: float
+    clearance: float
+    collision: bool
+    brake_samples: int
+    scales: list[float]
+
+    def validate(self) -> BrakingConfig:
+        bad = []
+        if not 0.0 <= self.limit_margin < 0.5:
+            bad.append(f"limit_margin {self.limit_margin} not in [0, 0.5) rad")
+        if not (self.mu_margin >= 1.0 and self.critical_margin >= 1.0):
+            bad.append(f"mu_margin {self.mu_margin} and critical_margin {self.critical_margin} must be >= 1")
+        if not 0.0 < self.speed_margin <= 1.0:
+            bad.append(f"speed_margin {self.speed_margin} not in (0, 1]")
+        if not 0.0 <= self.clearance < 0.2:
+            bad.append(f"clearance {self.clearance} not in [0, 0.2) m")
+        if self.brake_samples < 1:
+            bad.append(f"brake_samples {self.brake_samples} must be >= 1")
+        s = list(self.scales)
+        if not s or s != sorted(s, reverse=True) or s[0] != 1.0 or s[-1] != 0.0:
+            bad.append(f"scales {s} must descend from 1.0 to 0.0")
+        if bad:
+            raise ValueError("safety.filter.braking: " + "; ".join(bad))
+        return self
+
+
+@dataclass
 class FilterConfig:
-    """The action safety filter: control period (s), barrier, speed governor, fuzzy class -> scale."""
+    """The action safety filter: policy period (s), barrier, speed governor, fuzzy class -> scale and
+    the braking-aware check."""
 
     dt: float
     barrier: BarrierConfig
     speed_governor: bool
     class_scale: dict[str, float] | None
+    braking: BrakingConfig
 
     def validate(self) -> FilterConfig:
         if not self.dt > 0.0:
             raise ValueError(f"safety.filter.dt must be > 0 s, got {self.dt}")
         if not self.barrier.rate > 0.0:
             raise ValueError(f"safety.filter.barrier.rate must be > 0 1/s, got {self.barrier.rate}")
+        self.braking.validate()
         if self.class_scale is not None:
             if set(self.class_scale) != set(CLASSES):
                 raise ValueError(

@@ -123,10 +123,19 @@ def emergency_response(
         stop | (critical & fast), torch.full_like(response, Response.EMERGENCY_STOP.value), response
     )
     dtype = mu.dtype if mu.is_floating_point() else torch.float32
-    scales = torch.tensor([1.0, th.scale_warning, th.scale_critical, 0.0], dtype=dtype, device=mu.device)
-    rates = torch.tensor(
-        [th.rate_normal_hz, th.rate_warning_hz, th.rate_critical_hz, th.rate_stop_hz],
-        dtype=dtype,
-        device=mu.device,
+    return EmergencyResult(
+        response,
+        _by_level(response, [1.0, th.scale_warning, th.scale_critical, 0.0], dtype),
+        _by_level(
+            response, [th.rate_normal_hz, th.rate_warning_hz, th.rate_critical_hz, th.rate_stop_hz], dtype
+        ),
     )
-    return EmergencyResult(response, scales[response], rates[response])
+
+
+def _by_level(response: Tensor, values: list[float], dtype: torch.dtype) -> Tensor:
+    """values[response] in ``dtype``, each value exact (TorchScript's torch.tensor(list, dtype) goes
+    through float32: 0.1 would come back as 0.10000000149)."""
+    out = torch.full(response.shape, values[0], dtype=dtype, device=response.device)
+    for level in range(1, len(values)):
+        out = torch.where(response == level, torch.full_like(out, values[level]), out)
+    return out

@@ -1,28 +1,44 @@
 """``SafetyFilter``: the command every policy's joint velocities pass before any robot moves.
 
-``qd_safe, info = safety_filter(q, qd_cmd)`` maps the joint state q (*B, 6) (rad) and a commanded
-joint velocity (*B, 6) (rad/s) to the velocity the robot may execute, in this order:
+``qd_safe, info = safety_filter(q, qd, qd_cmd)`` maps the measured joint state, q (*B, 6) rad and
+qd (*B, 6) rad/s, and a commanded joint velocity (*B, 6) rad/s to the velocity the robot may be sent,
+for one policy period ``dt``, in named steps:
 
-1. NaN or inf anywhere in a row of q or qd_cmd: emergency stop (zero velocity, latched).
-2. Velocity limits: the command is scaled down as a whole (direction kept) until every joint is
-   within ``qd_max``; position limits one control period ``dt`` ahead: a joint whose next position
-   would pass a limit is slowed to stop on it (a joint beyond it may only move back).
-3. Singularity barrier (optional): with g = d mu / dq (closed form), enforce
-   g . qd >= -rate * max(mu - floor, 0) by removing the smallest part of qd along g (floor:
-   ``barrier_floor``, Algorithm 5's mu_critical by default in ``conf/safety/default.yaml``). Motion
-   that raises mu always passes, so an arm that starts near a singularity can leave it.
-4. Algorithm 5 on the predicted next configuration q + qd dt of the command the barrier let
-   through (judged before the barrier, an arm at the floor was stopped for a command the barrier
-   would have turned along the floor): its scale (1, 0.5, 0.1) or a stop; an emergency stop
-   latches until ``reset``. With the speed governor (ours, ``speed_governor``), a command that would
-   land in Algorithm 5's critical band faster than ``qd_stop`` is first slowed to just under
-   ``qd_stop`` (direction kept): Algorithm 5 would stop the arm for its speed alone, and slowing
-   down is what that branch asks for. Stops by mu < mu_stop or kappa > kappa_stop stay.
-5. The fuzzy class of the predicted state (hard mode) scales the command (``class_scale``; the
-   fuzzy layer is evaluated only when a class scale is configured).
+1. ``_sanitize``: NaN or inf anywhere in a row of q, qd or qd_cmd: emergency stop (latched).
+2. ``_current_state``: Algorithm 5 on the measured (q, qd): its EMERGENCY_STOP (mu < mu_stop,
+   kappa > kappa_stop, or the critical band faster than qd_stop) stops and latches, as the paper's
+   Algorithm 5 says; there is no recovery path.
+3. ``_speed_limits``: the command is scaled down as a whole (direction kept) until every joint is
+   within ``qd_max``; ``_position_box``: each joint's command is bounded so that, followed for the
+   period and braked, that joint stops about ``limit_margin`` short of its limits (a joint pushing
+   into its limit is held alone; step 7 checks the exact motion).
+4. ``_barrier`` (optional): with g = d mu / dq (closed form), enforce g . qd >= -rate * max(mu - floor,
+   0) by removing the smallest part of qd along g (floor: Algorithm 5's mu_critical by default).
+5. ``_algorithm5``: Algorithm 5 on the state the arm is predicted to reach at the end of the period
+   (the acceleration model below): its scale (1, 0.5, 0.1); with the speed governor (ours) a command
+   that would land in the critical band faster than ``qd_stop`` is first slowed to just under it.
+6. ``_class_scale`` (optional): the fuzzy class of that predicted state scales the command.
+7. ``_admissible``: the braking-aware check. The arm follows a speedJ command at a bounded
+   acceleration (``ur10rl.motion``): it keeps its measured velocity for ``latency`` cycles, ramps toward
+   the command for the period, and can then do no better than brake (speedJ(0, a)) along a straight
+   line. A command passes only if that whole predicted motion stays (a) inside the joint limits with
+   ``limit_margin`` (checked at every cycle and at the stopping position), (b) at mu >=
+   ``mu_margin`` x mu_stop everywhere and, wherever the arm would be faster than ``speed_margin`` x
+   qd_stop, out of the critical band (mu >= ``critical_margin`` x mu_critical, kappa <= kappa_critical /
+   ``critical_margin``), (c) in the current singularity-free cell (no sign change of sin q3, sin q5 or
+   the shoulder factor: det J never crosses 0), and (d) at least ``clearance`` m from self-collision
+   and the mounting surface (capsule model, at the end of the period and while braking). A sample
+   that starts worse than a margin need only not get worse (an arm near a limit may leave it).
+   Failing that, the largest of the ``scales`` x command that passes; failing all, 0: braking, the
+   motion the previous period's check verified.
 
-A final clamp to the velocity and position boxes removes rounding. Steps 3 to 5 only shrink the
-command or move it inside the boxes, so the output never exceeds a limit and is never NaN.
+A final clamp to ``qd_max`` removes rounding. The output is never NaN and never exceeds ``qd_max``.
+Only step 2 stops; steps 3 to 7 shape the command (a predicted violation is avoided, not stopped for).
+
+Timing: ``timing.cycles`` controller cycles of ``timing.cycle_s`` s per period (``CommandFollowing``:
+``simulated`` in an env, ``deployed`` in front of a robot), ``latency`` cycles, and the speedJ
+acceleration ``acceleration`` rad/s^2, which a caller may give per row (an env that draws it per arm);
+each joint's bound is min(a, qdd_max).
 
 The latch is a (B,) bool buffer (``latched``), created on the first call; ``reset(mask)`` clears it
 (all rows, or those where mask is True). A caller that keeps state elsewhere passes ``latched``
@@ -32,45 +48,85 @@ No ``from __future__ import annotations`` here: TorchScript cannot resolve the N
 postponed (string) annotations.
 """
 
+from typing import NamedTuple
+
 import torch
 from torch import Tensor, nn
 
 from ur10rl.kinematics import Kinematics, load_kinematics
+from ur10rl.kinematics.tracing import tracing
+from ur10rl.motion import PeriodTiming, braking_distance, speedj_at, speedj_follow
 from ur10rl.safety.emergency import EmergencyThresholds, Response, emergency_response
 from ur10rl.safety.fuzzy import FuzzySafety
 from ur10rl.safety.rules import CLASSES
 
-__all__ = ["SafetyFilter"]
+__all__ = ["BrakingMargins", "SafetyFilter"]
 
 
-@torch.jit.unused
-def _tracing() -> bool:
-    """True while torch.export / dynamo traces the module (no data-dependent branches there)."""
-    return torch.compiler.is_compiling()
+class BrakingMargins(NamedTuple):
+    """The braking-aware check's margins (``safety.filter.braking`` in ``conf/safety/default.yaml``)."""
+
+    limit_margin: float  # rad from every joint limit
+    mu_margin: float  # x mu_stop: the least mu on the predicted motion
+    critical_margin: float  # on mu_critical (x) and kappa_critical (/) where the arm is fast
+    speed_margin: float  # x qd_stop: "fast"
+    clearance: float  # m: capsule clearance (self-collision, mounting surface)
+
+
+class _Checked(NamedTuple):
+    """What ``_check`` found for a candidate command, each (N,) bool (True: the reason applies)."""
+
+    ok: Tensor
+    limit: Tensor
+    singular: Tensor
+    cell: Tensor
+    collision: Tensor
+
+
+def _capsules(kin: Kinematics) -> nn.Module:
+    from ur10rl.kinematics.collision import CapsuleCollision
+
+    return CapsuleCollision(kin.model).to(torch.float64)
 
 
 class SafetyFilter(nn.Module):
-    """Limits, Algorithm 5, singularity barrier and fuzzy scaling on batched joint-velocity commands.
+    """Limits, Algorithm 5, singularity barrier, fuzzy scaling and the braking-aware check.
 
     Args:
         kinematics: the arm (limits, closed-form kinematics); its ``module`` is scripted with the filter.
         fuzzy: the fuzzy layer, evaluated in hard mode on the predicted state.
         thresholds: Algorithm 5's numbers (``safety.emergency``).
-        dt: control period in s (how far ahead position limits and Algorithm 5 look).
-        barrier: enable step 3.
-        barrier_rate: the barrier's rate in 1/s.
-        barrier_floor: the manipulability the barrier keeps the arm above; None: ``mu_warning``.
-        speed_governor: slow critical-band commands to ``qd_stop`` before Algorithm 5 (step 4).
-        class_scale: velocity scale per fuzzy class (``CLASSES`` order), or None to skip step 5.
+        dt: policy period in s: how long a command is held.
+        timing: the period's controller cycles (``CommandFollowing.simulated`` or ``.deployed`` of dt).
+        acceleration: speedJ's a in rad/s^2 the filter assumes unless a call gives one.
+        latency: controller cycles before a command acts.
+        barrier: enable step 4; barrier_rate: its rate in 1/s; barrier_floor: the manipulability it
+            keeps the arm above (None: ``mu_warning``).
+        speed_governor: slow critical-band commands to ``qd_stop`` in step 5.
+        class_scale: velocity scale per fuzzy class (``CLASSES`` order), or None to skip step 6.
+        braking: the margins of step 7, or None to skip it (an ideal arm that follows at once).
+        scales: step 7's candidate scales, descending, the last 0.
+        brake_samples: states sampled on the braking line.
+        collision: a ``CapsuleCollision`` of the arm for step 7 (d), or None to skip (d).
     """
 
     thresholds: EmergencyThresholds
+    margins: BrakingMargins
     dt: float
+    cycles: int
+    cycle_s: float
+    latency: int
+    acceleration: float
     barrier: bool
     barrier_rate: float
     barrier_floor: float
     speed_governor: bool
     use_class_scale: bool
+    use_braking: bool
+    scales: list[float]
+    follow_samples: list[int]
+    small_batch: int
+    a2a3: float
 
     def __init__(
         self,
@@ -78,65 +134,114 @@ class SafetyFilter(nn.Module):
         fuzzy: FuzzySafety,
         thresholds: EmergencyThresholds,
         dt: float,
+        timing: PeriodTiming,
+        acceleration: float,
+        latency: int,
         barrier: bool,
         barrier_rate: float,
         class_scale: list[float] | None = None,
         barrier_floor: float | None = None,
         speed_governor: bool = False,
+        braking: BrakingMargins | None = None,
+        scales: tuple[float, ...] = (1.0, 0.5, 0.25, 0.0),
+        brake_samples: int = 6,
+        collision: nn.Module | None = None,
     ) -> None:
         super().__init__()
-        if not dt > 0.0 or not barrier_rate > 0.0:
-            raise ValueError(f"dt and barrier_rate must be > 0, got dt={dt}, barrier_rate={barrier_rate}")
+        if not dt > 0.0 or not barrier_rate > 0.0 or not acceleration > 0.0:
+            raise ValueError(
+                f"dt, barrier_rate and acceleration must be > 0, got dt={dt}, barrier_rate={barrier_rate}, "
+                f"acceleration={acceleration}"
+            )
+        if timing.cycles < 1 or not timing.cycle_s > 0.0 or latency < 0:
+            raise ValueError(f"timing needs >= 1 cycle of > 0 s and latency >= 0, got {timing}, {latency}")
+        if list(scales) != sorted(scales, reverse=True) or scales[0] != 1.0 or scales[-1] != 0.0:
+            raise ValueError(f"scales must descend from 1.0 to 0.0, got {list(scales)}")
+        if brake_samples < 1:
+            raise ValueError(f"brake_samples must be >= 1, got {brake_samples}")
         self.kinematics = kinematics.module
         self.fuzzy = fuzzy
+        self.collision = collision
         self.thresholds = thresholds
         self.dt = float(dt)
+        self.cycles, self.cycle_s = int(timing.cycles), float(timing.cycle_s)
+        self.latency, self.acceleration = int(latency), float(acceleration)
         self.barrier = bool(barrier)
         self.barrier_rate = float(barrier_rate)
         self.barrier_floor = float(thresholds.mu_warning if barrier_floor is None else barrier_floor)
         if not 0.0 <= self.barrier_floor <= thresholds.mu_warning:
             raise ValueError(f"barrier_floor must be in [0, mu_warning], got {self.barrier_floor}")
         self.speed_governor = bool(speed_governor)
+        self.use_braking = braking is not None
+        self.margins = braking if braking is not None else BrakingMargins(0.0, 1.0, 1.0, 1.0, 0.0)
+        self.scales = [float(s) for s in scales]
+        self.small_batch = 16  # up to this many rows, every candidate is checked at once
+        k = self.cycles  # the period's cycles sampled: a third, two thirds, the end
+        self.follow_samples = sorted({max(1, -(-k // 3)), max(1, -(-2 * k // 3)), k})
         self.use_class_scale = class_scale is not None
-        scales = class_scale if class_scale is not None else [1.0] * len(CLASSES)
-        if len(scales) != len(CLASSES) or any(not 0.0 <= s <= 1.0 for s in scales):
-            raise ValueError(f"class_scale needs {len(CLASSES)} values in [0, 1], got {scales}")
-        for name in ("q_min", "q_max", "qd_max"):  # limits in float64; cast to the input's dtype per call
+        class_scales = class_scale if class_scale is not None else [1.0] * len(CLASSES)
+        if len(class_scales) != len(CLASSES) or any(not 0.0 <= s <= 1.0 for s in class_scales):
+            raise ValueError(f"class_scale needs {len(CLASSES)} values in [0, 1], got {class_scales}")
+        self.a2a3 = float(kinematics.model.a[1] * kinematics.model.a[2])
+        for name in ("q_min", "q_max", "qd_max", "qdd_max"):  # float64; cast to the input's dtype per call
             self.register_buffer(name, getattr(kinematics, name).detach().to(torch.float64).cpu())
-        self.register_buffer("class_scale", torch.tensor(scales, dtype=torch.float64))
+        self.register_buffer("class_scale", torch.tensor(class_scales, dtype=torch.float64))
+        tau = (torch.arange(brake_samples, dtype=torch.float64) + 1.0) / (brake_samples + 1.0)
+        self.register_buffer("brake_share", 2.0 * tau - tau * tau)  # distance share at time share tau
+        self.register_buffer("brake_speed", 1.0 - tau)  # speed share there
         self.register_buffer("latched", torch.zeros(0, dtype=torch.bool), persistent=False)
 
     @classmethod
-    def from_config(cls, cfg, robot: str = "ur10", dt: float | None = None) -> "SafetyFilter":
+    def from_config(
+        cls, cfg, robot: str = "ur10", dt: float | None = None, timing: str = "deployed"
+    ) -> "SafetyFilter":
         """Build from a safety config (``SafetyConfig``, a mapping or the Hydra ``safety`` node).
 
         Args:
             cfg: the whole safety config (emergency, filter, fuzzy).
-            robot: robot name or YAML path for ``load_kinematics``.
-            dt: control period in s; None uses ``filter.dt`` of the config.
+            robot: robot name or YAML path for ``load_kinematics`` (its ``motion`` gives a, latency).
+            dt: policy period in s; None uses ``filter.dt`` of the config.
+            timing: "deployed" (whole controller cycles, in front of a robot) or "simulated" (an env's).
         """
         from ur10rl.safety.config import SafetyConfig, as_config
 
         c = as_config(cfg, SafetyConfig)
+        kin = load_kinematics(robot, dtype=torch.float64)
+        period = c.filter.dt if dt is None else dt
+        motion = kin.model.motion
+        if timing not in ("deployed", "simulated"):
+            raise ValueError(f"timing must be 'deployed' or 'simulated', got {timing!r}")
+        split = motion.deployed(period) if timing == "deployed" else motion.simulated(period)
         scale = None if c.filter.class_scale is None else [float(c.filter.class_scale[k]) for k in CLASSES]
+        b = c.filter.braking
+        margins = BrakingMargins(b.limit_margin, b.mu_margin, b.critical_margin, b.speed_margin, b.clearance)
         return cls(
-            load_kinematics(robot, dtype=torch.float64),
+            kin,
             FuzzySafety.from_config(c.fuzzy),
             EmergencyThresholds.from_config(c.emergency),
-            dt=c.filter.dt if dt is None else dt,
+            dt=period,
+            timing=split,
+            acceleration=motion.acceleration,
+            latency=motion.latency_cycles,
             barrier=c.filter.barrier.enabled,
             barrier_rate=c.filter.barrier.rate,
             class_scale=scale,
             barrier_floor=c.filter.barrier.floor,
             speed_governor=c.filter.speed_governor,
+            braking=margins if b.enabled else None,
+            scales=tuple(b.scales),
+            brake_samples=b.brake_samples,
+            collision=_capsules(kin) if b.enabled and b.collision else None,
         )
 
     @classmethod
-    def default(cls, robot: str = "ur10", dt: float | None = None) -> "SafetyFilter":
-        """The filter of ``conf/safety/default.yaml`` for ``robot``; ``dt`` overrides the control period."""
+    def default(
+        cls, robot: str = "ur10", dt: float | None = None, timing: str = "deployed"
+    ) -> "SafetyFilter":
+        """The filter of ``conf/safety/default.yaml`` for ``robot``; ``dt`` overrides the period."""
         from ur10rl.safety.config import load_safety_config
 
-        return cls.from_config(load_safety_config(), robot=robot, dt=dt)
+        return cls.from_config(load_safety_config(), robot=robot, dt=dt, timing=timing)
 
     @torch.jit.export
     def reset(self, mask: Tensor | None = None) -> None:
@@ -148,147 +253,415 @@ class SafetyFilter(nn.Module):
                 self.latched.device, torch.bool
             )
 
-    def _boxes(self, q: Tensor) -> tuple[Tensor, Tensor]:
-        """Per-joint velocity bounds (lo, hi) (N, 6): speed limits intersected with the position limits."""
-        vmax = self.qd_max.to(q.dtype)
-        hi = torch.minimum(torch.clamp((self.q_max.to(q.dtype) - q) / self.dt, min=0.0), vmax)
-        lo = torch.maximum(torch.clamp((self.q_min.to(q.dtype) - q) / self.dt, max=0.0), -vmax)
-        return lo, hi
+    # ----------------------------------------------------------------------------------- the steps
+    def _latch_in(self, latched: Tensor | None, n: int, device: torch.device) -> Tensor:
+        if latched is not None:
+            return latched.reshape(n).to(torch.bool)
+        if self.latched.shape[0] != n:
+            if bool(self.latched.any()):
+                raise RuntimeError(
+                    f"SafetyFilter holds latched emergency stops for {self.latched.shape[0]} rows; "
+                    f"call reset() before filtering a batch of {n}"
+                )
+            self.latched = torch.zeros(n, dtype=torch.bool, device=device)
+        return self.latched
 
+    def _sanitize(self, q: Tensor, qd: Tensor, cmd: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """(finite (N,), q, qd, cmd with non-finite rows zeroed): the pipeline never sees a NaN."""
+        inf = float("inf")
+        finite = (q.abs() < inf).all(-1) & (qd.abs() < inf).all(-1) & (cmd.abs() < inf).all(-1)
+        keep = finite.unsqueeze(-1)
+        zero = torch.zeros_like(q)
+        return finite, torch.where(keep, q, zero), torch.where(keep, qd, zero), torch.where(keep, cmd, zero)
+
+    def _current_state(self, q: Tensor, qd: Tensor, current: tuple[Tensor, Tensor] | None) -> Tensor:
+        """Algorithm 5 on the measured state (response (N,) int64); ``current``: its (mu, kappa) if the
+        caller has them (the policy evaluated them for its observation)."""
+        if current is None:
+            mu, kappa, _ = self.kinematics.metrics(q)
+        else:
+            mu, kappa = current[0].reshape(-1).to(q.dtype), current[1].reshape(-1).to(q.dtype)
+        return emergency_response(mu, kappa, qd, self.thresholds).response
+
+    def _speed_limits(self, cmd: Tensor) -> tuple[Tensor, Tensor]:
+        ratio = (cmd.abs() / self.qd_max.to(cmd.dtype)).amax(-1)
+        return cmd / torch.clamp(ratio, min=1.0).unsqueeze(-1), ratio > 1.0
+
+    def _position_box(self, start: Tensor, cmd: Tensor, accel: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Per-joint bounds (lo, hi) (N, 6) on the command so that each joint, from its state after the
+        latency, followed by the period and the braking at the bound, stops about ``limit_margin`` short
+        of its limits: (room) / (period + T / 2), T the braking time of the command (set by the joint
+        with the farthest to go). A joint pushing into its limit is held there alone, the others keep
+        moving (step 7 then checks the exact motion). Also returns whether a joint was held (N,)."""
+        m = self.margins.limit_margin
+        t_brake = (cmd.abs() / accel).amax(-1, keepdim=True)
+        horizon = self.cycles * self.cycle_s + 0.5 * t_brake  # s of motion per rad/s of command
+        hi = torch.clamp((self.q_max.to(cmd.dtype) - m - start) / horizon, min=0.0)
+        lo = torch.clamp((self.q_min.to(cmd.dtype) + m - start) / horizon, max=0.0)
+        vmax = self.qd_max.to(cmd.dtype)
+        hi, lo = torch.minimum(hi, vmax), torch.maximum(lo, -vmax)
+        held = ((cmd > hi) | (cmd < lo)).any(-1)
+        return lo, hi, held
+
+    def _barrier(self, q: Tensor, qd: Tensor, lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor]:
+        """g . qd >= b with b = -rate * max(mu - floor, 0) <= 0, by the least change along g, within the
+        box [lo, hi] (0 lies in both sets)."""
+        mu, grad = self.kinematics.manipulability_and_grad(q)
+        bound = -self.barrier_rate * torch.clamp(mu - self.barrier_floor, min=0.0)
+        rate = (grad * qd).sum(-1)
+        active = rate < bound
+        step = torch.where(active, (bound - rate) / ((grad * grad).sum(-1) + 1e-30), torch.zeros_like(rate))
+        qd = qd + step.unsqueeze(-1) * grad
+        # the box may undo part of the correction: shrink toward 0 (inside both sets)
+        qd = torch.minimum(torch.maximum(qd, lo), hi)
+        rate = (grad * qd).sum(-1)
+        eps = 2.220446049250313e-16 if qd.dtype == torch.float64 else 1.1920928955078125e-07  # no finfo in TS
+        tol = 64.0 * eps * torch.sqrt((grad * grad).sum(-1) * (qd * qd).sum(-1))
+        violated = rate < bound - tol
+        shrink = torch.where(
+            violated, bound / torch.where(violated, rate, -torch.ones_like(rate)), torch.ones_like(rate)
+        )
+        return qd * torch.clamp(shrink, 0.0, 1.0).unsqueeze(-1), active
+
+    def _latency(self, q: Tensor, qd: Tensor, prev: Tensor, accel: Tensor) -> tuple[Tensor, Tensor]:
+        """(q, qd) (N, 6) after the ``latency`` cycles in which the command in effect still acts."""
+        if self.latency == 0:
+            return q, qd
+        q_l, qd_l = speedj_follow(q, qd, prev, accel, self.cycle_s, self.latency)
+        return q_l[:, -1], qd_l[:, -1]
+
+    def _algorithm5(self, cmd: Tensor, mu: Tensor, kappa: Tensor) -> tuple[Tensor, Tensor]:
+        """Algorithm 5's scale on the predicted end of the period (mu, kappa there): (command, response).
+
+        A predicted stop is left to step 7 (which avoids it); the scales apply to the warnings."""
+        if self.speed_governor:
+            th = self.thresholds
+            speed = cmd.abs().amax(-1)
+            cap = ((mu < th.mu_critical) | (kappa > th.kappa_critical)) & (speed > th.qd_stop)
+            factor = (th.qd_stop * (1.0 - 1e-6)) / torch.clamp(speed, min=1e-12)
+            cmd = torch.where(cap.unsqueeze(-1), cmd * factor.unsqueeze(-1), cmd)
+        alg5 = emergency_response(mu, kappa, cmd, self.thresholds)
+        stop = alg5.response == Response.EMERGENCY_STOP.value
+        scale = torch.where(stop, torch.ones_like(alg5.scale), alg5.scale)
+        return cmd * scale.to(cmd.dtype).unsqueeze(-1), alg5.response
+
+    def _kappa(self, points: Tensor, need: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """mu and kappa at points[:, 0] (N,) and kappa at the other points (N, S) where ``need`` (N, S)
+        (elsewhere 0): one metrics call on the rows that matter (every row while tracing)."""
+        n, s = need.shape[0], need.shape[1]
+        if torch.jit.is_scripting() or not tracing():
+            idx = need.reshape(-1).nonzero().squeeze(-1)
+            rows = torch.cat([points[:, 0], points[:, 1:].reshape(-1, 6).index_select(0, idx)], 0)
+            mu, kappa, _ = self.kinematics.metrics(rows)
+            flat = torch.zeros(n * s, dtype=kappa.dtype, device=kappa.device).index_copy(0, idx, kappa[n:])
+            return mu[:n], kappa[:n], flat.reshape(n, s)
+        mu, kappa, _ = self.kinematics.metrics(points.reshape(-1, 6))
+        kappa = kappa.reshape(n, s + 1)
+        return (
+            mu.reshape(n, s + 1)[:, 0],
+            kappa[:, 0],
+            torch.where(need, kappa[:, 1:], torch.zeros_like(kappa[:, 1:])),
+        )
+
+    def _path(self, start: Tensor, qd_start: Tensor, cmd: Tensor, accel: Tensor) -> tuple[Tensor, Tensor]:
+        """The predicted motion from (start, qd_start) under ``cmd`` for the period, then braking: states
+        (N, F + S + 2, 6) (start, F cycles of the period (``follow_samples``, the last its end), S
+        braking samples, the stop) and their speeds (N, F + S + 2), max |qd| over the joints."""
+        q_k, qd_k = speedj_at(start, qd_start, cmd, accel, self.cycle_s, self.follow_samples)  # (N, F, 6)
+        q1, qd1 = q_k[:, -1], qd_k[:, -1]
+        stop = braking_distance(qd1, accel, self.cycle_s)
+        share = self.brake_share.to(start.dtype)
+        q_b = q1.unsqueeze(1) + share.view(1, -1, 1) * stop.unsqueeze(1)  # on the braking line
+        path = torch.cat([start.unsqueeze(1), q_k, q_b, (q1 + stop).unsqueeze(1)], 1)
+        v1 = qd1.abs().amax(-1, keepdim=True)
+        speed = torch.cat(
+            [
+                qd_start.abs().amax(-1, keepdim=True),
+                qd_k.abs().amax(-1),
+                v1 * self.brake_speed.to(start.dtype),
+                0.0 * v1,
+            ],
+            1,
+        )
+        return path, speed
+
+    def _check(
+        self,
+        q: Tensor,
+        qd: Tensor,
+        start: Tensor,
+        qd_start: Tensor,
+        cmd: Tensor,
+        accel: Tensor,
+        clear: Tensor,
+    ) -> tuple[_Checked, Tensor, Tensor]:
+        """Step 7's verdict on one candidate command per row (see the module docstring), and mu and kappa
+        (N,) at the predicted end of the period. ``clear`` (N, S) holds the capsule separations of q
+        (``CapsuleCollision.separations``, m; (N, 1) of inf without a capsule model).
+
+        The arm may act on the command at once or ``latency`` cycles late ((start, qd_start) is the
+        state after them), and the shorter delay is not the safer one (it ramps toward the new command
+        earlier): limits, cells, mu and the capsules are checked on both motions, kappa on the late one.
+        """
+        m, th = self.margins, self.thresholds
+        late, late_speed = self._path(start, qd_start, cmd, accel)  # (N, P, 6)
+        if self.latency > 0:
+            now, now_speed = self._path(q, qd, cmd, accel)
+            paths, speeds = torch.cat([late, now], 1), torch.cat([late_speed, now_speed], 1)
+        else:
+            now, paths, speeds = late, late, late_speed
+        # (a) joint limits: every cycle and the stopping position (each joint brakes monotonically)
+        lo = torch.minimum(self.q_min.to(q.dtype) + m.limit_margin, q).unsqueeze(1)
+        hi = torch.maximum(self.q_max.to(q.dtype) - m.limit_margin, q).unsqueeze(1)
+        limit = ((paths < lo) | (paths > hi)).any(-1).any(-1)
+        # (c) the cell: no factor of det J changes sign
+        s3, s5, g = self.kinematics.det_factors(paths)
+        n3, n5, ng = self.kinematics.det_factors(q)
+        flips = (s3 * n3.unsqueeze(1) <= 0.0) | (s5 * n5.unsqueeze(1) <= 0.0) | (g * ng.unsqueeze(1) <= 0.0)
+        cell = flips.any(-1)
+        # (b) Algorithm 5's stop thresholds with margin: mu everywhere (closed form); where fast, the
+        # critical band on mu, and on kappa from the end of the period on (kappa > kappa_critical
+        # needs mu < ~0.04: computed only below mu_warning)
+        mu = self.a2a3 * (s3 * s5 * g).abs()
+        mu_now = self.a2a3 * (n3 * n5 * ng).abs()
+        fast = speeds > th.qd_stop * m.speed_margin
+        floor = torch.minimum(torch.full_like(mu_now, th.mu_stop * m.mu_margin), mu_now).unsqueeze(1)
+        singular = ((mu < floor) | (fast & (mu < th.mu_critical * m.critical_margin))).any(-1)
+        k1, width = len(self.follow_samples), late.shape[1]  # path index of q1, states per motion
+        need = fast & (mu < th.mu_warning)
+        need_late = need[:, k1:width]
+        if self.latency > 0:
+            need_late = need_late | need[:, width + k1 :]
+        mu1, kappa1, kappa_b = self._kappa(late[:, k1:], need_late[:, 1:])
+        bad_kappa = need_late[:, 0] & (kappa1 > th.kappa_critical / m.critical_margin)
+        singular = singular | bad_kappa | (kappa_b > th.kappa_critical / m.critical_margin).any(-1)
+        # (d) capsule clearance at four states of each motion, on the rows where a separation could come
+        # closer than the margin: none changes by more than separation_reach . travel
+        collision = torch.zeros_like(limit)
+        if self.collision is not None:
+            now_clear = clear.amin(-1)
+            need_clear = torch.minimum(torch.full_like(now_clear, m.clearance), now_clear)
+            travel = (paths - q.unsqueeze(1)).abs().amax(1)  # (N, 6) rad, the farthest each joint goes
+            bound = travel @ self.collision.separation_reach.to(q.dtype).t()  # (N, S) m
+            near = ((clear - bound) < need_clear.unsqueeze(-1)).any(-1)
+            s_b = width - k1 - 2
+            at = [k1 // 2, k1, k1 + 1 + s_b // 2, width - 1]
+            probe = torch.cat([late[:, at], now[:, at]], 1) if self.latency > 0 else late[:, at]
+            if torch.jit.is_scripting() or not tracing():
+                idx = near.nonzero().squeeze(-1)
+                if idx.numel() > 0:
+                    low = self.collision.clearance(probe[idx]).amin(-1) < need_clear[idx]
+                    collision = collision.index_copy(0, idx, low)
+            else:
+                collision = near & (self.collision.clearance(probe).amin(-1) < need_clear)
+        ok = ~(limit | cell | singular | collision)
+        return _Checked(ok, limit, singular, cell, collision), mu1, kappa1
+
+    def _recheck(
+        self,
+        q: Tensor,
+        qd: Tensor,
+        start: Tensor,
+        qd_start: Tensor,
+        cmd: Tensor,
+        accel: Tensor,
+        clear: Tensor,
+        rows: Tensor,
+        first: _Checked,
+    ) -> _Checked:
+        """``first`` with the rows where ``rows`` (N,) is True checked again for ``cmd``."""
+        if not bool(rows.any()):
+            return first
+        idx = rows.nonzero().squeeze(-1)
+        v, _, _ = self._check(q[idx], qd[idx], start[idx], qd_start[idx], cmd[idx], accel[idx], clear[idx])
+        return _Checked(
+            first.ok.index_copy(0, idx, v.ok),
+            first.limit.index_copy(0, idx, v.limit),
+            first.singular.index_copy(0, idx, v.singular),
+            first.cell.index_copy(0, idx, v.cell),
+            first.collision.index_copy(0, idx, v.collision),
+        )
+
+    def _ladder(
+        self,
+        q: Tensor,
+        qd: Tensor,
+        start: Tensor,
+        qd_start: Tensor,
+        cmd: Tensor,
+        accel: Tensor,
+        clear: Tensor,
+        first: _Checked,
+    ) -> Tensor:
+        """Step 7's scale (N,): 1 where ``cmd`` passed, else the largest of ``scales`` that passes, else 0;
+        each smaller candidate checked on the rows still without one."""
+        scale = torch.where(first.ok, torch.ones_like(cmd[:, 0]), torch.zeros_like(cmd[:, 0]))
+        ok = first.ok
+        for s in self.scales[1:-1]:
+            if bool(ok.all()):
+                break
+            idx = (~ok).nonzero().squeeze(-1)
+            v, _, _ = self._check(
+                q[idx], qd[idx], start[idx], qd_start[idx], cmd[idx] * s, accel[idx], clear[idx]
+            )
+            chosen = torch.where(v.ok, torch.full_like(scale[idx], s), torch.zeros_like(scale[idx]))
+            scale = scale.index_copy(0, idx, chosen)
+            ok = ok.index_copy(0, idx, v.ok)
+        return scale
+
+    def _every_candidate(
+        self,
+        q: Tensor,
+        qd: Tensor,
+        start: Tensor,
+        qd_start: Tensor,
+        cmd: Tensor,
+        accel: Tensor,
+        clear: Tensor,
+    ) -> tuple[Tensor, _Checked]:
+        """``_ladder`` without a data-dependent branch, for torch.export and ONNX: every candidate of
+        every row in one check. Returns (scale (N,), the verdict on ``cmd`` itself)."""
+        c, n = len(self.scales) - 1, q.shape[0]
+        cmds = torch.cat([cmd * s for s in self.scales[:-1]], 0)
+        v, _, _ = self._check(
+            q.repeat(c, 1), qd.repeat(c, 1), start.repeat(c, 1), qd_start.repeat(c, 1), cmds,
+            accel.repeat(c, 1), clear.repeat(c, 1),
+        )  # fmt: skip
+        ok = v.ok.reshape(c, n)
+        scale = torch.zeros_like(cmd[:, 0])
+        for i in range(c - 1, -1, -1):
+            scale = torch.where(ok[i], torch.full_like(scale, self.scales[i]), scale)
+        return scale, _Checked(v.ok[:n], v.limit[:n], v.singular[:n], v.cell[:n], v.collision[:n])
+
+    # ----------------------------------------------------------------------------------- forward
     def forward(
-        self, q: Tensor, qd_cmd: Tensor, latched: Tensor | None = None
+        self,
+        q: Tensor,
+        qd: Tensor,
+        qd_cmd: Tensor,
+        latched: Tensor | None = None,
+        acceleration: Tensor | None = None,
+        qd_prev: Tensor | None = None,
+        current: tuple[Tensor, Tensor] | None = None,
+        separation: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, Tensor]]:
         """Filter a batch of commands.
 
         Args:
-            q: (*B, 6) joint positions, rad.
+            q: (*B, 6) measured joint positions, rad.
+            qd: (*B, 6) measured joint velocities, rad/s.
             qd_cmd: (*B, 6) commanded joint velocities, rad/s.
             latched: (*B,) bool emergency-stop latch to use instead of the module's buffer.
+            acceleration: (*B,) speedJ acceleration per row, rad/s^2; None: the filter's own.
+            qd_prev: (*B, 6) the command in effect (the last one sent), rad/s: the arm still follows it
+                during the latency. None: the measured qd (an arm that has caught up with it).
+            current: (mu, kappa) (*B,) of q when the caller has computed them (saves a metrics pass).
+            separation: (*B, S) m, ``CapsuleCollision.separations`` of q when the caller has them (saves
+                a pass).
 
         Returns:
-            qd_safe (*B, 6) in rad/s (dtype of the inputs), and reasons (*B,) each: ``emergency_stop``
-            (latched after this step), ``nonfinite``, ``velocity_limited``, ``position_limited``,
-            ``response`` (Algorithm 5, int64), ``response_scale``, ``rate_hz``, ``barrier_active``,
-            ``manipulability`` and ``condition_number`` (of the predicted configuration); with a
-            ``class_scale`` also ``fuzzy_class`` (int64), ``fuzzy_score`` and ``class_scale``.
+            qd_safe (*B, 6) in rad/s (dtype of the inputs), and per row (*B,): ``emergency_stop``
+            (latched after this step), ``nonfinite``, ``current_response`` (Algorithm 5 on the measured
+            state, int64), ``velocity_limited``, ``barrier_active``, ``response`` (Algorithm 5 on the
+            predicted end of the period, int64), ``response_scale``, ``rate_hz``, ``manipulability`` and
+            ``condition_number`` (there), ``admissible_scale`` (step 7's), ``braking`` (no candidate
+            passed: the arm brakes), and why the command was cut: ``position_limited``,
+            ``singularity_limited``, ``cell_limited``, ``collision_limited``; with a ``class_scale``
+            also ``fuzzy_class`` (int64), ``fuzzy_score`` and ``class_scale``.
         """
         batch = list(qd_cmd.shape[:-1])
-        dtype = torch.promote_types(q.dtype, qd_cmd.dtype)
-        q = q.reshape(-1, 6).to(dtype)
-        cmd = qd_cmd.reshape(-1, 6).to(dtype)
+        dtype = torch.promote_types(torch.promote_types(q.dtype, qd.dtype), qd_cmd.dtype)
+        q, qd, cmd = q.reshape(-1, 6).to(dtype), qd.reshape(-1, 6).to(dtype), qd_cmd.reshape(-1, 6).to(dtype)
         n = cmd.shape[0]
-        if latched is None:
-            if self.latched.shape[0] != n:
-                if bool(self.latched.any()):
-                    raise RuntimeError(
-                        f"SafetyFilter holds latched emergency stops for {self.latched.shape[0]} rows; "
-                        f"call reset() before filtering a batch of {n}"
-                    )
-                self.latched = torch.zeros(n, dtype=torch.bool, device=cmd.device)
-            was_latched = self.latched
+        was_latched = self._latch_in(latched, n, cmd.device)
+        finite, q, qd, cmd = self._sanitize(q, qd, cmd)
+        if acceleration is None:
+            a = torch.full((n, 1), self.acceleration, dtype=dtype, device=cmd.device)
         else:
-            was_latched = latched.reshape(n).to(torch.bool)
+            a = acceleration.reshape(-1, 1).to(dtype).expand(n, 1)
+        accel = torch.minimum(a, self.qdd_max.to(dtype).unsqueeze(0))  # (N, 6) per-joint bound
+        prev = qd if qd_prev is None else qd_prev.reshape(-1, 6).to(dtype)
+        prev = torch.where(finite.unsqueeze(-1) & (prev.abs() < float("inf")), prev, torch.zeros_like(prev))
 
-        # 1. non-finite rows stop; the rest of the pipeline sees zeros there, never a NaN
-        inf = float("inf")
-        finite = (q.abs() < inf).all(-1) & (cmd.abs() < inf).all(-1)  # False for NaN and +-inf
-        q = torch.where(finite.unsqueeze(-1), q, torch.zeros_like(q))
-        cmd = torch.where(finite.unsqueeze(-1), cmd, torch.zeros_like(cmd))
-
-        # 2. speed limits (whole vector scaled, direction kept), then position limits dt ahead
-        vmax = self.qd_max.to(dtype)
-        ratio = (cmd.abs() / vmax).amax(-1)
-        qd = cmd / torch.clamp(ratio, min=1.0).unsqueeze(-1)
-        lo, hi = self._boxes(q)
-        qd_box = torch.minimum(torch.maximum(qd, lo), hi)
-        velocity_limited = ratio > 1.0
-        position_limited = (qd_box != qd).any(-1)
-        qd = qd_box
-
-        # 3. singularity barrier: g . qd >= b with b = -rate * max(mu - floor, 0) <= 0
+        now = self._current_state(q, qd, current)
+        stop = (now == Response.EMERGENCY_STOP.value) | ~finite
+        qd_v, velocity_limited = self._speed_limits(cmd)
+        start, qd_start = self._latency(q, qd, prev, accel)
+        lo, hi, held = self._position_box(start, qd_v, accel)
+        qd_v = torch.minimum(torch.maximum(qd_v, lo), hi)
         barrier_active = torch.zeros_like(finite)
         if self.barrier:
-            mu, grad = self.kinematics.manipulability_and_grad(q)
-            bound = -self.barrier_rate * torch.clamp(mu - self.barrier_floor, min=0.0)
-            rate = (grad * qd).sum(-1)
-            barrier_active = rate < bound
-            step = torch.where(
-                barrier_active, (bound - rate) / ((grad * grad).sum(-1) + 1e-30), torch.zeros_like(rate)
-            )
-            qd = torch.minimum(torch.maximum(qd + step.unsqueeze(-1) * grad, lo), hi)
-            # the box may have undone part of the correction: shrink toward 0 (inside both sets).
-            # Only for a real violation: after an exact projection the rate equals the bound up to
-            # rounding, and with a bound of 0 (mu at the floor) a rounding-size negative rate would
-            # give shrink = 0 and stop the whole command, motion along the level set included.
-            rate = (grad * qd).sum(-1)
-            eps = (
-                2.220446049250313e-16 if dtype == torch.float64 else 1.1920928955078125e-07
-            )  # no finfo in TS
-            tol = 64.0 * eps * torch.sqrt((grad * grad).sum(-1) * (qd * qd).sum(-1))
-            violated = rate < bound - tol
-            shrink = torch.where(
-                violated, bound / torch.where(violated, rate, -torch.ones_like(rate)), torch.ones_like(rate)
-            )
-            qd = qd * torch.clamp(shrink, 0.0, 1.0).unsqueeze(-1)
-
-        # 4. Algorithm 5 on the configuration the (barrier-corrected) command leads to
-        q_next = q + qd * self.dt
-        mu_next, kappa_next, _ = self.kinematics.metrics(q_next)
-        if self.speed_governor:
-            th = self.thresholds
-            speed = qd.abs().amax(-1)
-            critical = (mu_next < th.mu_critical) | (kappa_next > th.kappa_critical)
-            cap = critical & (speed > th.qd_stop)
-            factor = (th.qd_stop * (1.0 - 1e-6)) / torch.clamp(speed, min=1e-12)
-            if torch.jit.is_scripting() or not _tracing():
-                if bool(cap.any()):  # metrics again for the slowed rows only
-                    rows = cap.nonzero().squeeze(-1)
-                    slow = qd[rows] * factor[rows].unsqueeze(-1)
-                    qd = qd.index_copy(0, rows, slow)
-                    mu_c, kappa_c, _ = self.kinematics.metrics(q[rows] + slow * self.dt)
-                    mu_next = mu_next.index_copy(0, rows, mu_c)
-                    kappa_next = kappa_next.index_copy(0, rows, kappa_c)
-            else:  # torch.export / ONNX: no data-dependent branch, every row recomputed
-                qd = torch.where(cap.unsqueeze(-1), qd * factor.unsqueeze(-1), qd)
-                mu_c, kappa_c, _ = self.kinematics.metrics(q + qd * self.dt)
-                mu_next = torch.where(cap, mu_c, mu_next)
-                kappa_next = torch.where(cap, kappa_c, kappa_next)
-        alg5 = emergency_response(mu_next, kappa_next, qd, self.thresholds)
-        stop = (alg5.response == Response.EMERGENCY_STOP.value) | ~finite
-        now_latched = was_latched | stop
-        qd = qd * alg5.scale.to(dtype).unsqueeze(-1)
-
-        # 5. fuzzy class of the predicted state (evaluated only when it scales the command)
+            qd_v, barrier_active = self._barrier(q, qd_v, lo, hi)
+        no = torch.zeros_like(finite)
+        verdict = _Checked(~no, no, no, no, no)
+        clear = torch.full_like(q[:, :1], float("inf"))
+        if self.use_braking and self.collision is not None:
+            if separation is not None:
+                clear = separation.reshape(n, -1).to(dtype)
+                clear = torch.where(finite.unsqueeze(-1), clear, torch.full_like(clear, float("inf")))
+            else:
+                clear = self.collision.separations(q)
+        # traced (torch.export) or a few rows (a robot's B = 1): every candidate in one check, which
+        # costs what one check costs there; many rows: the ladder, only on the rows that need it
+        traced = not torch.jit.is_scripting() and tracing()
+        traced = traced or n <= self.small_batch
+        if self.use_braking and not traced:  # the check predicts the period's end for Algorithm 5 too
+            verdict, mu_next, kappa_next = self._check(q, qd, start, qd_start, qd_v, accel, clear)
+        else:
+            q1, _ = speedj_at(start, qd_start, qd_v, accel, self.cycle_s, [self.cycles])
+            mu_next, kappa_next, _ = self.kinematics.metrics(q1[:, -1])
+        qd_a, response = self._algorithm5(qd_v, mu_next, kappa_next)
+        alg5 = emergency_response(mu_next, kappa_next, qd_a, self.thresholds)
         fuzzy_info: dict[str, Tensor] = {}
         if self.use_class_scale:
-            fz = self.fuzzy(mu_next, kappa_next, qd.abs().mean(-1), True, None)
+            fz = self.fuzzy(mu_next, kappa_next, qd_a.abs().mean(-1), True, None)
             class_scale = self.class_scale.to(dtype)[fz.label]
-            qd = qd * class_scale.unsqueeze(-1)
+            qd_a = qd_a * class_scale.unsqueeze(-1)
             fuzzy_info = {
                 "fuzzy_class": fz.label,
                 "fuzzy_score": fz.score.to(dtype),
                 "class_scale": class_scale,
             }
+        scale = torch.ones_like(cmd[:, 0])
+        qd_s = qd_a
+        if self.use_braking and traced:
+            scale, verdict = self._every_candidate(q, qd, start, qd_start, qd_a, accel, clear)
+            qd_s = qd_a * scale.unsqueeze(-1)
+        elif self.use_braking:
+            changed = (qd_a != qd_v).any(-1)  # Algorithm 5 or the fuzzy class scaled it: check it again
+            verdict = self._recheck(q, qd, start, qd_start, qd_a, accel, clear, changed, verdict)
+            scale = self._ladder(q, qd, start, qd_start, qd_a, accel, clear, verdict)
+            qd_s = qd_a * scale.unsqueeze(-1)
 
-        # final: exact limits (rounding), stops
-        qd = torch.minimum(torch.maximum(qd, lo), hi)
-        qd = torch.where(now_latched.unsqueeze(-1), torch.zeros_like(qd), qd)
+        vmax = self.qd_max.to(dtype)
+        now_latched = was_latched | stop
+        out = torch.minimum(torch.maximum(qd_s, -vmax), vmax)
+        out = torch.where(now_latched.unsqueeze(-1), torch.zeros_like(out), out)
         if latched is None:
             self.latched = now_latched
+        cut = scale < 1.0
         info: dict[str, Tensor] = {
-            "emergency_stop": now_latched.reshape(batch),
-            "nonfinite": (~finite).reshape(batch),
-            "velocity_limited": velocity_limited.reshape(batch),
-            "position_limited": position_limited.reshape(batch),
-            "response": alg5.response.reshape(batch),
-            "response_scale": alg5.scale.to(dtype).reshape(batch),
-            "rate_hz": alg5.rate_hz.to(dtype).reshape(batch),
-            "barrier_active": barrier_active.reshape(batch),
-            "manipulability": mu_next.reshape(batch),
-            "condition_number": kappa_next.reshape(batch),
+            "emergency_stop": now_latched,
+            "nonfinite": ~finite,
+            "current_response": now,
+            "velocity_limited": velocity_limited,
+            "barrier_active": barrier_active,
+            "response": response,
+            "response_scale": alg5.scale.to(dtype),
+            "rate_hz": alg5.rate_hz.to(dtype),
+            "manipulability": mu_next,
+            "condition_number": kappa_next,
+            "admissible_scale": scale,
+            "braking": scale <= 0.0,
+            "position_limited": held | (cut & verdict.limit),
+            "singularity_limited": cut & verdict.singular,
+            "cell_limited": cut & verdict.cell,
+            "collision_limited": cut & verdict.collision,
         }
         for key, value in fuzzy_info.items():
-            info[key] = value.reshape(batch)
+            info[key] = value
+        for key in list(info.keys()):
+            info[key] = info[key].reshape(batch)
         out_shape = list(batch)
         out_shape.append(6)
-        return qd.reshape(out_shape), info
+        return out.reshape(out_shape), info

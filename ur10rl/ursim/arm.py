@@ -2,9 +2,11 @@
 
 Every controller cycle ``step(dt)`` moves the joints toward the active mode's velocity with the joint
 acceleration and speed limits of ``conf/robot/<model>.yaml`` enforced (the commanded acceleration, if
-lower, too). A joint reaching its position limit stops the arm with a protective stop, as a real
-controller does. The TCP pose comes from the project's kinematics (tool0 in the Base frame, no TCP
-offset), as RTDE's ``actual_TCP_pose`` [x, y, z, rx, ry, rz] (m, rotation vector in rad).
+lower, too). speedj and the stops follow ``ur10rl.motion.speedj_cycle``, the model the safety filter
+predicts: the leading joint at the commanded acceleration, the others in proportion. A joint reaching its
+position limit stops the arm with a protective stop, as a real controller does. The TCP pose comes from
+the project's kinematics (tool0 in the Base frame, no TCP offset), as RTDE's ``actual_TCP_pose`` [x, y,
+z, rx, ry, rz] (m, rotation vector in rad).
 
 This is a kinematic model: no dynamics, no blending, no controller-side trajectory generation beyond
 the trapezoids below.
@@ -18,6 +20,7 @@ import numpy as np
 import torch
 
 from ur10rl.kinematics import load_kinematics
+from ur10rl.motion import speedj_cycle
 from ur10rl.robot.pose import pose_from_matrix
 
 __all__ = ["Mode", "SimArm"]
@@ -107,14 +110,15 @@ class SimArm:
             return
         want = np.clip(self._desired_velocity(dt), -self.qd_max, self.qd_max)
         accel = self.qdd_max if c.acceleration <= 0.0 else np.minimum(self.qdd_max, c.acceleration)
-        if c.mode == Mode.SPEED and c.acceleration > 0.0:
-            # speedj: the commanded acceleration is that of the leading joint, the others in proportion
-            dv = np.abs(want - self.qd)
-            lead = float(np.max(dv))
-            if lead > 0.0:
-                accel = np.minimum(self.qdd_max, c.acceleration * dv / lead + 1e-12)
-        qd_new = self.qd + np.clip(want - self.qd, -accel * dt, accel * dt)
-        q_new = self.q + 0.5 * (self.qd + qd_new) * dt
+        if c.mode in (Mode.SPEED, Mode.STOP):  # speedj and stopj / speedStop: the shared speedJ ramp
+            t = torch.from_numpy
+            q_t, qd_t = speedj_cycle(
+                t(self.q), t(self.qd), t(want), t(np.asarray(accel, dtype=np.float64)), dt
+            )
+            q_new, qd_new = q_t.numpy(), qd_t.numpy()
+        else:
+            qd_new = self.qd + np.clip(want - self.qd, -accel * dt, accel * dt)
+            q_new = self.q + 0.5 * (self.qd + qd_new) * dt
         if c.mode == Mode.MOVE and np.max(np.abs(c.target - q_new)) < 1e-4:
             q_new, qd_new = c.target.copy(), np.zeros(6)  # arrived: land exactly
         self.qdd = (qd_new - self.qd) / dt
