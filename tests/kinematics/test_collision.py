@@ -257,6 +257,25 @@ def test_torchscript_equals_eager(ur10):
     assert scripted.pair_links == ur10.pair_links
 
 
+@pytest.mark.parametrize("share", [0.0, 0.05, 0.5, 1.0])
+def test_least_separation_is_the_masked_minimum(ur10, share):
+    # the filter computes only the (row, separation) pairs that could come close: the least of those
+    # must be what all separations, masked, give (inf where a row selects none), scripted as well
+    q = _configs(40 * 5, seed=3).reshape(40, 5, 6)
+    g = torch.Generator().manual_seed(int(share * 100))
+    which = torch.rand(40, ur10.separation_reach.shape[0], generator=g) < share
+    full = ur10.separations(q)  # (40, 5, S)
+    want = torch.where(which.unsqueeze(1), full, torch.full_like(full, float("inf"))).amin(-1).amin(-1)
+    scripted = torch.jit.script(ur10)
+    for module in (ur10, scripted):
+        got = module.least_separation(q, which)
+        assert got.shape == (40,)
+        assert torch.equal(torch.isinf(got), ~which.any(-1))
+        finite = ~torch.isinf(want)
+        assert torch.allclose(got[finite], want[finite], rtol=0, atol=1e-12)
+    assert ur10.least_separation(q[:0], which[:0]).shape == (0,)
+
+
 def test_gradients_finite_with_parallel_segments(ur10):
     # home: q3 = q5 = 0, the tubes and housings are parallel or in line; the fold: the shoulder
     # housing and the forearm's wrist housing (both along joint axes 2 and 3) are always parallel

@@ -410,6 +410,59 @@ class CapsuleCollision(nn.Module):
         return torch.cat(parts).reshape(q.shape[:-1])
 
     @torch.jit.export
+    def least_separation(self, q: Tensor, which: Tensor) -> Tensor:
+        """The least of the separations ``which`` selects, over K states per row: (N,) m.
+
+        q (N, K, 6) rad; which (N, P + G) bool, in ``separations`` order. Only the selected (row,
+        separation) pairs are computed, so a row that needs one or two pairs of the 29 costs that much;
+        inf where a row selects none. Equal to ``separations(q).amin(1)`` masked by ``which``, then the
+        row's least.
+        """
+        n, k = q.shape[0], q.shape[1]
+        out = torch.full((n,), float("inf"), dtype=q.dtype, device=q.device)
+        if n == 0:
+            return out
+        ends = self._end_points(q.reshape(-1, 6))  # (3, M, N K); column r K + j: row r, state j
+        flat = ends.reshape(-1, n * k)
+        steps = torch.arange(k, device=q.device)
+        n_seg, n_point = self.seg_a.shape[0], self.point_inv_e.shape[0]
+        dtype = q.dtype
+        r, s = which.nonzero().unbind(1)
+        col = (r * k).unsqueeze(-1) + steps  # (C, K)
+        seg = s < n_seg
+        point = (s >= n_seg) & (s < n_seg + n_point)
+        ground = s >= n_seg + n_point
+        parts: list[Tensor] = []
+        rows: list[Tensor] = []
+        if bool(seg.any()):
+            p, c = s[seg], col[seg]
+            at = self.seg_rows.reshape(12, -1)[:, p]  # (12, C): side and coordinate, pair
+            e = flat[at.unsqueeze(-1), c.unsqueeze(0)].reshape(4, 3, p.shape[0], k)
+            dist = _segment_distance(
+                e[0], e[1], e[2], e[3], self.seg_a.to(dtype)[p], self.seg_e.to(dtype)[p],
+                self.seg_inv_a.to(dtype)[p], self.seg_inv_e.to(dtype)[p], self.parallel, self.tiny2,
+            )  # fmt: skip
+            parts.append(dist.amin(-1) - self.radius_sum.to(dtype)[p, 0])
+            rows.append(r[seg])
+        if bool(point.any()):
+            p, c = s[point] - n_seg, col[point]
+            at = self.point_rows.reshape(9, -1)[:, p]
+            e = flat[at.unsqueeze(-1), c.unsqueeze(0)].reshape(3, 3, p.shape[0], k)
+            dist = _point_distance(e[0], e[1], e[2], self.point_inv_e.to(dtype)[p], self.tiny2)
+            parts.append(dist.amin(-1) - self.radius_sum.to(dtype)[p + n_seg, 0])
+            rows.append(r[point])
+        if bool(ground.any()):
+            g, c = s[ground] - n_seg - n_point, col[ground]
+            z = ends[2]
+            first, second = self.ground_rows[0][g].unsqueeze(-1), self.ground_rows[1][g].unsqueeze(-1)
+            low = torch.minimum(z[first, c], z[second, c])
+            parts.append(low.amin(-1) - self.ground_radius.to(dtype)[g, 0])
+            rows.append(r[ground])
+        if len(parts) == 0:
+            return out
+        return out.scatter_reduce(0, torch.cat(rows), torch.cat(parts), "amin")
+
+    @torch.jit.export
     def collides(self, q: Tensor, margin: float = 0.0) -> Tensor:
         """(*B,) bool: some capsule pair or the mounting surface is closer than ``margin`` m at q (rad).
 

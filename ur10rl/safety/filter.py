@@ -443,14 +443,15 @@ class SafetyFilter(nn.Module):
             need_clear = torch.minimum(torch.full_like(now_clear, m.clearance), now_clear)
             travel = (paths - q.unsqueeze(1)).abs().amax(1)  # (N, 6) rad, the farthest each joint goes
             bound = travel @ self.collision.separation_reach.to(q.dtype).t()  # (N, S) m
-            near = ((clear - bound) < need_clear.unsqueeze(-1)).any(-1)
+            close = (clear - bound) < need_clear.unsqueeze(-1)  # (N, S): the separations that could
+            near = close.any(-1)
             s_b = width - k1 - 2
             at = [k1 // 2, k1, k1 + 1 + s_b // 2, width - 1]
             probe = torch.cat([late[:, at], now[:, at]], 1) if self.latency > 0 else late[:, at]
-            if torch.jit.is_scripting() or not tracing():
+            if torch.jit.is_scripting() or not tracing():  # only those (row, separation) pairs
                 idx = near.nonzero().squeeze(-1)
                 if idx.numel() > 0:
-                    low = self.collision.clearance(probe[idx]).amin(-1) < need_clear[idx]
+                    low = self.collision.least_separation(probe[idx], close[idx]) < need_clear[idx]
                     collision = collision.index_copy(0, idx, low)
             else:
                 collision = near & (self.collision.clearance(probe).amin(-1) < need_clear)
