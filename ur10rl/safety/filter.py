@@ -18,7 +18,7 @@ for one policy period ``dt``, in named steps:
    (the acceleration model below): its scale (1, 0.5, 0.1); with the speed governor (ours) a command
    that would land in the critical band faster than ``qd_stop`` is first slowed to just under it.
 6. ``_class_scale`` (optional): the fuzzy class of that predicted state scales the command.
-7. ``_admissible``: the braking-aware check. The arm follows a speedJ command at a bounded
+7. ``_check`` / ``_ladder``: the braking-aware check. The arm follows a speedJ command at a bounded
    acceleration (``ur10rl.motion``): it keeps its measured velocity for ``latency`` cycles, ramps toward
    the command for the period, and can then do no better than brake (speedJ(0, a)) along a straight
    line. A command passes only if that whole predicted motion stays (a) inside the joint limits with
@@ -27,7 +27,8 @@ for one policy period ``dt``, in named steps:
    qd_stop, out of the critical band (mu >= ``critical_margin`` x mu_critical, kappa <= kappa_critical /
    ``critical_margin``), (c) in the current singularity-free cell (no sign change of sin q3, sin q5 or
    the shoulder factor: det J never crosses 0), and (d) at least ``clearance`` m from self-collision
-   and the mounting surface (capsule model, at the end of the period and while braking). A sample
+   and the mounting surface (capsule model, at four states of each motion, for the (row, pair)
+   combinations whose separation could fall that far within the motion). A sample
    that starts worse than a margin need only not get worse (an arm near a limit may leave it).
    Failing that, the largest of the ``scales`` x command that passes; failing all, 0: braking, the
    motion the previous period's check verified.
