@@ -22,8 +22,12 @@ from fakes import FakeRobot
 from standin import Addresses, ursim_fixture
 
 METHODS = ("policy", "no_safety", "classical")
-# a watchdog generous for a loaded 2-core machine (the server-death test keeps the default), fast moves
-RELAXED = {"stale_timeout_s": 1.0, "move_speed": 2.0, "move_acceleration": 4.0}
+# a watchdog generous for a loaded 2-core machine (the server-death test keeps the default), fast moves;
+# the stand-in protective-stops a joint at its limit as a controller does, and the no_safety baseline of
+# the barely trained test policy may drive one there: an outcome to count, not an abort (as on URSim)
+RELAXED = {
+    "stale_timeout_s": 1.0, "move_speed": 2.0, "move_acceleration": 4.0, "unlock_protective_stop": True,
+}  # fmt: skip
 RELAXED_CLI = [f"robot.{k}={v}" for k, v in RELAXED.items()]
 _hosts = Addresses(20, 39)
 
@@ -247,7 +251,7 @@ def test_the_paper_demo_preset(ursim, request, model):
     assert doc["episodes"] == 1 and demo["model"] == model and demo["target"] == [0.2, -0.2, 1.2]
     assert demo["target_reachable"] and demo["paper_final_distance"] == 0.308
     assert demo["paper_final_tcp_reachable"] is (model == "ur10e")  # a UR10 cannot reach the paper's end
-    assert demo["outcome"] in ("success", "timeout", "emergency_stop", "protective_stop")
+    assert demo["outcome"] in ("success", "timeout", "limit_pinned", "emergency_stop", "protective_stop")
     final = np.asarray(demo["final_tcp"])
     assert demo["final_distance"] == pytest.approx(float(np.linalg.norm(final - demo["target"])))
     assert "paper demo" in doc["table"] and "0.308 m" in doc["table"]
