@@ -74,6 +74,32 @@ class BrakingMargins(NamedTuple):
     clearance: float  # m: capsule clearance (self-collision, mounting surface)
 
 
+class _Motion(NamedTuple):
+    """What every candidate of one step is checked from, per row: the measured state (q, qd) (N, 6),
+    the state after the latency (start, qd_start) (N, 6), the per-joint acceleration bound (N, 6) and
+    the capsule separations of q (N, S)."""
+
+    q: Tensor
+    qd: Tensor
+    start: Tensor
+    qd_start: Tensor
+    accel: Tensor
+    clear: Tensor
+
+
+def _motion_rows(m: _Motion, idx: Tensor) -> _Motion:
+    """The rows ``idx`` of every field."""
+    return _Motion(m.q[idx], m.qd[idx], m.start[idx], m.qd_start[idx], m.accel[idx], m.clear[idx])
+
+
+def _motion_repeat(m: _Motion, c: int) -> _Motion:
+    """Every field stacked ``c`` times along the rows (one block per candidate)."""
+    return _Motion(
+        m.q.repeat(c, 1), m.qd.repeat(c, 1), m.start.repeat(c, 1), m.qd_start.repeat(c, 1),
+        m.accel.repeat(c, 1), m.clear.repeat(c, 1),
+    )  # fmt: skip
+
+
 class _Checked(NamedTuple):
     """What ``_check`` found for a candidate command, each (N,) bool (True: the reason applies)."""
 
@@ -386,24 +412,17 @@ class SafetyFilter(nn.Module):
         )
         return path, speed
 
-    def _check(
-        self,
-        q: Tensor,
-        qd: Tensor,
-        start: Tensor,
-        qd_start: Tensor,
-        cmd: Tensor,
-        accel: Tensor,
-        clear: Tensor,
-    ) -> tuple[_Checked, Tensor, Tensor]:
+    def _check(self, motion: _Motion, cmd: Tensor) -> tuple[_Checked, Tensor, Tensor]:
         """Step 7's verdict on one candidate command per row (see the module docstring), and mu and kappa
-        (N,) at the predicted end of the period. ``clear`` (N, S) holds the capsule separations of q
+        (N,) at the predicted end of the period. ``motion.clear`` (N, S) holds the capsule separations of q
         (``CapsuleCollision.separations``, m; (N, 1) of inf without a capsule model).
 
         The arm may act on the command at once or ``latency`` cycles late ((start, qd_start) is the
         state after them), and the shorter delay is not the safer one (it ramps toward the new command
         earlier): limits, cells, mu and the capsules are checked on both motions, kappa on the late one.
         """
+        q, qd, start, qd_start = motion.q, motion.qd, motion.start, motion.qd_start
+        accel, clear = motion.accel, motion.clear
         m, th = self.margins, self.thresholds
         late, late_speed = self._path(start, qd_start, cmd, accel)  # (N, P, 6)
         if self.latency > 0:
@@ -459,23 +478,12 @@ class SafetyFilter(nn.Module):
         ok = ~(limit | cell | singular | collision)
         return _Checked(ok, limit, singular, cell, collision), mu1, kappa1
 
-    def _recheck(
-        self,
-        q: Tensor,
-        qd: Tensor,
-        start: Tensor,
-        qd_start: Tensor,
-        cmd: Tensor,
-        accel: Tensor,
-        clear: Tensor,
-        rows: Tensor,
-        first: _Checked,
-    ) -> _Checked:
+    def _recheck(self, motion: _Motion, cmd: Tensor, rows: Tensor, first: _Checked) -> _Checked:
         """``first`` with the rows where ``rows`` (N,) is True checked again for ``cmd``."""
         if not bool(rows.any()):
             return first
         idx = rows.nonzero().squeeze(-1)
-        v, _, _ = self._check(q[idx], qd[idx], start[idx], qd_start[idx], cmd[idx], accel[idx], clear[idx])
+        v, _, _ = self._check(_motion_rows(motion, idx), cmd[idx])
         return _Checked(
             first.ok.index_copy(0, idx, v.ok),
             first.limit.index_copy(0, idx, v.limit),
@@ -484,17 +492,7 @@ class SafetyFilter(nn.Module):
             first.collision.index_copy(0, idx, v.collision),
         )
 
-    def _ladder(
-        self,
-        q: Tensor,
-        qd: Tensor,
-        start: Tensor,
-        qd_start: Tensor,
-        cmd: Tensor,
-        accel: Tensor,
-        clear: Tensor,
-        first: _Checked,
-    ) -> Tensor:
+    def _ladder(self, motion: _Motion, cmd: Tensor, first: _Checked) -> Tensor:
         """Step 7's scale (N,): 1 where ``cmd`` passed, else the largest of ``scales`` that passes, else 0;
         each smaller candidate checked on the rows still without one."""
         scale = torch.where(first.ok, torch.ones_like(cmd[:, 0]), torch.zeros_like(cmd[:, 0]))
@@ -503,32 +501,18 @@ class SafetyFilter(nn.Module):
             if bool(ok.all()):
                 break
             idx = (~ok).nonzero().squeeze(-1)
-            v, _, _ = self._check(
-                q[idx], qd[idx], start[idx], qd_start[idx], cmd[idx] * s, accel[idx], clear[idx]
-            )
+            v, _, _ = self._check(_motion_rows(motion, idx), cmd[idx] * s)
             chosen = torch.where(v.ok, torch.full_like(scale[idx], s), torch.zeros_like(scale[idx]))
             scale = scale.index_copy(0, idx, chosen)
             ok = ok.index_copy(0, idx, v.ok)
         return scale
 
-    def _every_candidate(
-        self,
-        q: Tensor,
-        qd: Tensor,
-        start: Tensor,
-        qd_start: Tensor,
-        cmd: Tensor,
-        accel: Tensor,
-        clear: Tensor,
-    ) -> tuple[Tensor, _Checked]:
+    def _every_candidate(self, motion: _Motion, cmd: Tensor) -> tuple[Tensor, _Checked]:
         """``_ladder`` without a data-dependent branch, for torch.export and ONNX: every candidate of
         every row in one check. Returns (scale (N,), the verdict on ``cmd`` itself)."""
-        c, n = len(self.scales) - 1, q.shape[0]
+        c, n = len(self.scales) - 1, cmd.shape[0]
         cmds = torch.cat([cmd * s for s in self.scales[:-1]], 0)
-        v, _, _ = self._check(
-            q.repeat(c, 1), qd.repeat(c, 1), start.repeat(c, 1), qd_start.repeat(c, 1), cmds,
-            accel.repeat(c, 1), clear.repeat(c, 1),
-        )  # fmt: skip
+        v, _, _ = self._check(_motion_repeat(motion, c), cmds)
         ok = v.ok.reshape(c, n)
         scale = torch.zeros_like(cmd[:, 0])
         for i in range(c - 1, -1, -1):
@@ -607,8 +591,9 @@ class SafetyFilter(nn.Module):
         # costs what one check costs there; many rows: the ladder, only on the rows that need it
         traced = not torch.jit.is_scripting() and tracing()
         traced = traced or n <= self.small_batch
+        motion = _Motion(q, qd, start, qd_start, accel, clear)
         if self.use_braking and not traced:  # the check predicts the period's end for Algorithm 5 too
-            verdict, mu_next, kappa_next = self._check(q, qd, start, qd_start, qd_v, accel, clear)
+            verdict, mu_next, kappa_next = self._check(motion, qd_v)
         else:
             q1, _ = speedj_at(start, qd_start, qd_v, accel, self.cycle_s, [self.cycles])
             mu_next, kappa_next, _ = self.kinematics.metrics(q1[:, -1])
@@ -627,12 +612,12 @@ class SafetyFilter(nn.Module):
         scale = torch.ones_like(cmd[:, 0])
         qd_s = qd_a
         if self.use_braking and traced:
-            scale, verdict = self._every_candidate(q, qd, start, qd_start, qd_a, accel, clear)
+            scale, verdict = self._every_candidate(motion, qd_a)
             qd_s = qd_a * scale.unsqueeze(-1)
         elif self.use_braking:
             changed = (qd_a != qd_v).any(-1)  # Algorithm 5 or the fuzzy class scaled it: check it again
-            verdict = self._recheck(q, qd, start, qd_start, qd_a, accel, clear, changed, verdict)
-            scale = self._ladder(q, qd, start, qd_start, qd_a, accel, clear, verdict)
+            verdict = self._recheck(motion, qd_a, changed, verdict)
+            scale = self._ladder(motion, qd_a, verdict)
             qd_s = qd_a * scale.unsqueeze(-1)
 
         vmax = self.qd_max.to(dtype)
