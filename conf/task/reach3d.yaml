@@ -17,16 +17,18 @@ targets_in_start_cell: true
 # Distance the distance and progress terms shape with: path (along the way the base can turn
 # without passing its limit, ours) or euclidean (the paper). Success is always the straight distance.
 shaping_distance: path
-# Termination must never pay: an episode that stops (emergency/protective stop, collision) ends its
-# per-step costs, so the stop penalty exceeds what the costs can add up to (distance + singularity
-# + limit <= ~0.35 per step at a straight distance of 1.5 m, discounted by gamma = 0.99: ~10
-# typically; the path distance is longer: over 10 s the costs of an arm that never moves pass
-# the stop penalty only from 3.7 m on, 2.5 % of the held-out starts, docs/training.md).
+# One signed weight per term of the reward table (ur10rl/envs/rewards.py: REWARD_TERMS), gain > 0,
+# cost < 0; reward = sum of weight * term. Termination must never pay: an episode that stops
+# (emergency/protective stop, collision) ends its per-step costs, so the stop penalty exceeds what the
+# costs can add up to (distance + singularity + limit <= ~0.35 per step at a straight distance of
+# 1.5 m, discounted by gamma = 0.99: ~10 typically; the path distance is longer: over 10 s the costs
+# of an arm that never moves pass the stop penalty only from 3.7 m on, 2.5 % of the held-out starts,
+# docs/training.md).
 weights:
-  distance: 0.1           # R_distance = -w * distance(tcp, target) (per step, shaping_distance)
-  success: 10.0           # R_success  = w on the step the target is reached
-  progress: 10.0          # R_progress = w * (previous distance - distance), potential-based
-  singularity: 0.1        # P_singularity = w * (1 - soft fuzzy safety score)
-  velocity: 0.01          # P_velocity = w * mean((qd_cmd / qd_max)^2)
-  limit: 0.1              # P_limit = w on a step the filter holds the arm at a joint limit or an obstacle (ours)
-  stop: 50.0              # penalty on an emergency stop, protective stop or collision (terminal)
+  distance: -0.1          # the TCP-to-target distance, m (per step, shaping_distance)
+  success: 10.0           # 1 on the step the target is reached
+  progress: 10.0          # previous distance - distance, m: potential-based
+  singularity: -0.1       # 1 - soft fuzzy safety score
+  velocity: -0.01         # mean((qd_cmd / qd_max)^2)
+  limit: -0.1             # 1 on a step the filter holds the arm at a joint limit or an obstacle (ours)
+  stop: -50.0             # 1 on an emergency stop, protective stop or collision (terminal)

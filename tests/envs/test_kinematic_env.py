@@ -130,9 +130,9 @@ def test_shaping_distance_is_checked_and_success_stays_straight():
     tds = [env.rollout(5, lambda td: td.set("action", action), break_when_any_done=False) for env in envs]
     straight, path = (td["next", "info"] for td in tds)
     assert torch.equal(straight["distance"], path["distance"])
-    assert torch.allclose(straight["r_distance"], -straight["distance"])
-    assert bool((-path["r_distance"] >= straight["distance"] - 1e-6).all())
-    assert bool((-path["r_distance"] > straight["distance"] + 1e-3).any())
+    assert torch.allclose(straight["reward_distance"], straight["distance"])
+    assert bool((path["reward_distance"] >= straight["distance"] - 1e-6).all())
+    assert bool((path["reward_distance"] > straight["distance"] + 1e-3).any())
 
 
 def test_arms_follow_speedj_at_their_acceleration_and_latency():

@@ -3,34 +3,96 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
+import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ur10rl.envs import rewards
 from ur10rl.envs.observations import limited_base_turn
+from ur10rl.kinematics import load_kinematics
+from ur10rl.safety import FuzzySafety
 
 
-def test_distance_term_is_minus_the_distance():
-    d = torch.tensor([0.0, 0.5, 1.2])
-    assert torch.equal(rewards.tcp_distance_l2(d), -d)
+def _inputs(n: int = 4, **kw) -> rewards.RewardInputs:
+    base = {
+        "distance": torch.linspace(0.0, 1.2, n, dtype=torch.float64),
+        "previous_distance": torch.full((n,), 0.5, dtype=torch.float64),
+        "success": torch.zeros(n, dtype=torch.bool),
+        "fuzzy_score": torch.ones(n, dtype=torch.float64),
+        "qd_cmd": torch.zeros(n, 6, dtype=torch.float64),
+        "qd_max": torch.tensor([2.0, 2.0, 4.0, 4.0, 4.0, 4.0], dtype=torch.float64),
+        "held": torch.zeros(n, dtype=torch.bool),
+        "stopped": torch.zeros(n, dtype=torch.bool),
+    }
+    return rewards.RewardInputs(**(base | kw))
 
 
-def test_progress_is_positive_when_getting_closer():
-    before, after = torch.tensor([0.5, 0.5, 0.5]), torch.tensor([0.4, 0.5, 0.6])
-    assert torch.allclose(rewards.tcp_progress_delta(before, after), torch.tensor([0.1, 0.0, -0.1]))
-
-
-def test_success_bonus_and_stop_indicator():
-    success = torch.tensor([True, False])
-    assert torch.equal(rewards.reach_success_bonus(success), torch.tensor([1.0, 0.0]))
-    e, p, c = (
-        torch.tensor([True, False, False, False]),
-        torch.tensor([False, True, False, False]),
-        torch.tensor([False, False, True, False]),
+def test_each_term_is_its_unweighted_quantity():
+    d, before = torch.tensor([0.4, 0.5, 0.6], dtype=torch.float64), torch.full((3,), 0.5, dtype=torch.float64)
+    x = _inputs(
+        3,
+        distance=d,
+        previous_distance=before,
+        success=torch.tensor([True, False, False]),
+        fuzzy_score=torch.tensor([1.0, 0.25, 0.0], dtype=torch.float64),
+        held=torch.tensor([False, True, False]),
+        stopped=torch.tensor([False, False, True]),
     )
-    assert torch.equal(rewards.stop_indicator(e, p, c), torch.tensor([1.0, 1.0, 1.0, 0.0]))
+    t = {name: term(x) for name, term in rewards.REWARD_TERMS.items()}
+    assert torch.equal(t["distance"], d)
+    assert torch.allclose(t["progress"], torch.tensor([0.1, 0.0, -0.1], dtype=torch.float64))
+    assert t["success"].tolist() == [1.0, 0.0, 0.0] and t["limit"].tolist() == [0.0, 1.0, 0.0]
+    assert t["stop"].tolist() == [0.0, 0.0, 1.0]
+    assert torch.allclose(t["singularity"], torch.tensor([0.0, 0.75, 1.0], dtype=torch.float64))
+    assert all(v.shape == (3,) and v.dtype == torch.float64 for v in t.values())
+
+
+def test_joint_velocity_term_is_the_mean_squared_fraction_of_the_limits():
+    qd = torch.tensor([[2.0, 0, 0, 0, 0, 0], [2.0, -2.0, 4.0, -4.0, 4.0, 4.0]], dtype=torch.float64)
+    v = rewards.REWARD_TERMS["velocity"](_inputs(2, qd_cmd=qd))
+    assert torch.allclose(v, torch.tensor([1.0 / 6.0, 1.0], dtype=torch.float64))
+
+
+def test_the_reward_is_the_weighted_sum_of_the_table():
+    x = _inputs(
+        4,
+        success=torch.tensor([True, False, False, False]),
+        stopped=torch.tensor([False, True, False, False]),
+    )
+    terms = {name: term(x) for name, term in rewards.REWARD_TERMS.items()}
+    weights = {name: float(i + 1) * (-1) ** i for i, name in enumerate(rewards.REWARD_TERMS)}
+    expected = sum(weights[k] * terms[k] for k in reversed(rewards.REWARD_TERMS))
+    assert torch.allclose(rewards.weighted_sum(terms, weights), expected)
+    with pytest.raises(KeyError):
+        rewards.weighted_sum(terms, {k: 1.0 for k in list(rewards.REWARD_TERMS)[1:]})
+
+
+def test_the_singularity_term_is_differentiable_through_the_soft_fuzzy_score():
+    fuzzy = FuzzySafety.default(dtype=torch.float64)
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    q = torch.tensor(
+        [kin.model.poses["ready"], kin.model.poses["home"]], dtype=torch.float64, requires_grad=True
+    )
+    m = kin.metrics(q)
+    score = fuzzy(m.manipulability, m.condition_number, torch.zeros(2, dtype=torch.float64), hard=False).score
+    p = rewards.REWARD_TERMS["singularity"](_inputs(2, fuzzy_score=score))
+    assert 0.0 <= p[0].item() < 0.2 < 0.5 < p[1].item() <= 1.0
+    p[0].backward()
+    assert torch.isfinite(q.grad).all() and q.grad.abs().sum() > 0
+
+
+def test_task_weights_name_every_term_and_nothing_else():
+    from ur10rl.envs import compose_env_config
+
+    _, task, _ = compose_env_config("kinematic")
+    assert set(task.weights) == set(rewards.REWARD_TERMS)
+    with pytest.raises(ValueError, match="unknown term 'stpo'"):
+        replace(task, weights=task.weights | {"stpo": -1.0}).validate()
+    with pytest.raises(ValueError, match="no weight for term 'stop'"):
+        replace(task, weights={k: v for k, v in task.weights.items() if k != "stop"}).validate()
 
 
 def _cylinder(r, azimuth, z):

@@ -7,7 +7,12 @@ import torch
 
 from ur10rl.rl.curriculum import Curriculum, CurriculumConfig, Stage
 
-PAPER = [Stage(0.10, 0.6), Stage(0.15, 0.7), Stage(0.20, 0.8), Stage(None, 0.85)]
+PAPER = [
+    Stage(0.10, 0.6),
+    Stage(0.15, 0.7),
+    Stage(0.20, 0.8),
+    Stage(None, 0.85),
+]  # independent of the defaults
 
 
 def test_advances_only_on_a_full_window_at_the_threshold():

@@ -87,7 +87,9 @@ def test_updates_fit_the_critic_to_a_fixed_batch():
     torch.manual_seed(0)
     env = make_env("kinematic", num_envs=128, seed=0)
     trainer = PPOTrainer(
-        env, PPOConfig(frames_per_batch=4096, epochs=2, minibatches=2), Curriculum(CurriculumConfig())
+        env,
+        PPOConfig(frames_per_batch=4096, epochs=2, minibatches=2),
+        Curriculum(CurriculumConfig.whole_workspace()),
     )
     fixed = trainer.collect()
     with torch.no_grad():
@@ -112,7 +114,9 @@ def test_divergence_guard_skips_a_non_finite_update_and_restores_the_weights():
 
     env = make_env("kinematic", num_envs=32, seed=0)
     trainer = PPOTrainer(
-        env, PPOConfig(frames_per_batch=512, epochs=1, minibatches=1), Curriculum(CurriculumConfig())
+        env,
+        PPOConfig(frames_per_batch=512, epochs=1, minibatches=1),
+        Curriculum(CurriculumConfig.whole_workspace()),
     )
     batch = trainer.collect()
     batch["next", "reward"][0, 0] = float("nan")

@@ -9,7 +9,8 @@ from fakes import FakeRobot
 from policies import DLSPolicy, constant
 
 from ur10rl.kinematics import load_kinematics
-from ur10rl.robot import EpisodeInterrupted, Outcome, SafetyMonitor, run_episode
+from ur10rl.robot import EpisodeInterrupted, Outcome, RobotConnectionError, SafetyMonitor, run_episode
+from ur10rl.robot.episode import move_to_start
 
 
 def _target(robot, offset=(0.1, 0.05, -0.05)) -> np.ndarray:
@@ -25,13 +26,13 @@ def _finite(robot) -> bool:
 def test_reaches_the_target_and_holds_the_command_between_steps(mode):
     robot = FakeRobot()
     result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05, mode=mode)
-    assert result.outcome == Outcome.REACHED
+    assert result.outcome == Outcome.SUCCESS
     assert result.final_distance <= 0.02
     stamps = np.array([s.controller_time for s in result.steps])
     np.testing.assert_allclose(np.diff(stamps), 0.05, atol=robot.period)  # the policy runs every dt
     assert len(robot.sent) > 5 * len(result.steps)  # the command is re-sent every 8 ms cycle
     assert robot.sent[-1][0] == "stop"
-    assert result.to_dict()["outcome"] == "reached"
+    assert result.to_dict()["outcome"] == "success"
     arrays = result.arrays()
     assert arrays["q"].shape == (len(result.steps), 6) and arrays["response"].dtype == np.int64
 
@@ -60,6 +61,20 @@ def test_moves_to_the_start_first_and_takes_a_filtering_controller():
         result.steps[1].command, 0.5 * np.asarray(result.steps[1].policy_command), rtol=1e-6
     )
     assert result.outcome == Outcome.EMERGENCY_STOP and "controller" in result.reason
+
+
+def test_a_controller_protective_stop_is_its_own_outcome():
+    class StopsAtStepThree(FakeRobot):
+        def state(self):
+            self.reads = getattr(self, "reads", 0) + 1
+            self.protective = self.protective or self.reads > 3 * 25  # a few policy steps in
+            return super().state()
+
+    robot = StopsAtStepThree()
+    result = run_episode(robot, constant([0.1, 0, 0, 0, 0, 0]), _target(robot), dt=0.05, timeout_s=5.0)
+    assert result.outcome == Outcome.PROTECTIVE_STOP and result.outcome.label == "protective_stop"
+    assert result.to_dict()["outcome"] == "protective_stop" and len(result.steps) >= 1
+    assert robot.sent[-1][0] == "stop"
 
 
 def test_timeout():
@@ -127,7 +142,7 @@ def test_pybullet_backend_reaches_a_target_in_real_time():
             robot, DLSPolicy(), target, dt=0.05, timeout_s=20.0, monitor=monitor, start=start
         )
         np.testing.assert_allclose(result.steps[0].q, start, atol=2e-3)
-    assert result.outcome == Outcome.REACHED, result.reason
+    assert result.outcome == Outcome.SUCCESS, result.reason
     assert result.monitor_events and all(e["response"] == "NORMAL" for e in result.monitor_events)
 
 
@@ -159,6 +174,70 @@ def test_the_robot_follows_speedj_and_the_filter_is_told_the_acceleration():
     # the fake ramps at the acceleration sent; a slow ramp (0.5 rad/s^2, ur_rtde's default) still reaches
     robot = FakeRobot()
     result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05, acceleration=0.5, timeout_s=20.0)
-    assert result.outcome == Outcome.REACHED, result.reason
+    assert result.outcome == Outcome.SUCCESS, result.reason
     qd = result.arrays()["qd"]
     assert float(np.abs(np.diff(qd, axis=0)).max()) <= 0.5 * 0.05 + 0.5 * robot.period + 1e-9
+
+
+class _StuckRobot(FakeRobot):
+    """moveJ is accepted but the arm does not move."""
+
+    def _move_j(self, q, speed, acceleration):
+        self.sent.append(("move", q.copy()))
+
+
+def test_move_j_says_why_it_gave_up():
+    robot = FakeRobot()
+    moved = robot.move_j(robot.q + 0.05)
+    assert moved and moved.arrived and moved.reason is None
+    robot.protective = True
+    moved = robot.move_j(robot.q + 0.05)
+    assert not moved and moved.reason == "protective stop" and robot.sent[-1][0] == "stop"
+    robot.protective = False
+    robot.halt("earlier stop")
+    assert robot.move_j(robot.q).reason == "earlier stop"
+    stuck = _StuckRobot()
+    moved = stuck.move_j(stuck.q + 0.05, timeout=0.05)
+    assert not moved and moved.reason == "not there within 0.05 s" and stuck.sent[-1][0] == "stop"
+
+
+def test_the_move_to_the_start_ends_the_episode_and_says_why():
+    robot = FakeRobot()
+    robot.corrupt = robot.q.copy()
+    robot.corrupt[0] = float("nan")
+    result = run_episode(robot, DLSPolicy(), _target(robot), dt=0.05, start=robot.q + 0.05)
+    assert result.outcome == Outcome.EMERGENCY_STOP and result.steps == []
+    assert result.reason.startswith("could not move to the start configuration: non-finite joint data")
+    assert robot.halted_protective and robot.sent[-1][0] == "stop"
+
+    stuck = _StuckRobot()
+    kin = load_kinematics(stuck.model, dtype=torch.float64)
+    limits = kin.q_min.numpy(), kin.q_max.numpy()
+    assert move_to_start(stuck, stuck.q, *limits, timeout=0.05) is None  # already there
+    outcome, reason = move_to_start(stuck, stuck.q + 0.05, *limits, timeout=0.05)
+    assert (outcome, reason) == (
+        Outcome.ABORTED,
+        "could not move to the start configuration: not there within 0.05 s",
+    )
+    stuck.halt("earlier stop")  # a latch from before the move: not this episode's stop
+    assert move_to_start(stuck, stuck.q, *limits)[0] == Outcome.ABORTED
+
+
+def test_a_robot_that_cannot_be_read_after_the_stop_keeps_the_last_step(caplog):
+    class Dying(FakeRobot):
+        def wait_period(self, start):
+            super().wait_period(start)
+            if self.time >= 0.2:
+                self.dead = True
+                raise RobotConnectionError("RTDE connection lost")
+
+        def state(self):
+            if getattr(self, "dead", False):
+                raise RobotConnectionError("RTDE connection lost")
+            return super().state()
+
+    robot = Dying()
+    result = run_episode(robot, DLSPolicy(speed=0.05), _target(robot, (0.3, 0.3, 0.0)), dt=0.05)
+    assert (result.outcome, result.reason) == (Outcome.ABORTED, "RTDE connection lost")
+    assert result.final_tcp == result.steps[-1].tcp and result.final_q is None
+    assert robot.sent[-1][0] == "stop" and "could not read the robot" in caplog.text

@@ -34,7 +34,7 @@ def test_episode_reaches_target_with_monitor(ursim, tmp_path):
                 robot, DLSPolicy("ur10"), target, dt=0.05, timeout_s=30.0, monitor=monitor, start=start
             )
         np.testing.assert_allclose(result.steps[0].q, start, atol=1e-3)  # moveJ to the start first
-        assert result.outcome == Outcome.REACHED, result.reason
+        assert result.outcome == Outcome.SUCCESS, result.reason
         assert result.final_distance <= 0.02 + 0.01  # the arm brakes for one cycle after the last step
         step = result.to_dict()["steps"][0]
         assert set(step) >= {
@@ -68,7 +68,7 @@ def test_model_mismatch_is_refused_and_the_matching_model_runs(ursim):
         assert robot.generation == "e-series" and robot.period == pytest.approx(0.002)
         target = _offset_target("ur10e", robot.state().q, [0.1, 0.0, 0.05])
         result = run_episode(robot, DLSPolicy("ur10e"), target, dt=0.05, timeout_s=30.0)
-    assert result.outcome == Outcome.REACHED, result.reason
+    assert result.outcome == Outcome.SUCCESS, result.reason
 
 
 def test_monitor_stops_an_arm_driven_into_a_singularity(ursim):
@@ -134,7 +134,7 @@ def test_server_death_aborts_and_a_restarted_server_works(ursim):
     again = ursim("--powered", host=server.host)
     with make_robot("ursim", host=again.host, **RELAXED) as robot:
         target = _offset_target("ur10", robot.state().q, [0.05, 0.05, 0.0])
-        assert run_episode(robot, DLSPolicy("ur10"), target, dt=0.05, timeout_s=30).outcome == Outcome.REACHED
+        assert run_episode(robot, DLSPolicy("ur10"), target, dt=0.05, timeout_s=30).outcome == Outcome.SUCCESS
 
 
 def test_stale_stream_aborts_the_episode(ursim):

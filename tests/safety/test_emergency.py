@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 import torch
 
 from ur10rl.safety import EmergencyThresholds, Response, emergency_response, load_safety_config
+from ur10rl.safety.config import EmergencyConfig
 
 N, W, C, E = Response.NORMAL, Response.WARNING, Response.CRITICAL_WARNING, Response.EMERGENCY_STOP
 below = lambda x: math.nextafter(x, -math.inf)  # noqa: E731
@@ -42,6 +44,18 @@ def test_thresholds_are_the_papers():
         10.0,
         20.0,
     )
+
+
+def test_thresholds_are_the_config_fields_as_floats():
+    cfg = load_safety_config().emergency
+    th = EmergencyThresholds.from_config(cfg)
+    assert th._fields == tuple(f.name for f in dataclasses.fields(EmergencyConfig))
+    assert th == tuple(float(getattr(cfg, name)) for name in th._fields)
+    assert all(type(x) is float for x in th)
+    assert EmergencyThresholds.default() == th
+    assert EmergencyThresholds.from_config(dataclasses.asdict(cfg)) == th  # a mapping, validated
+    with pytest.raises(ValueError, match="mu_stop <= mu_critical"):
+        EmergencyThresholds.from_config(dataclasses.asdict(cfg) | {"mu_stop": 1.0})
 
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])

@@ -63,15 +63,13 @@ def _logger(cfg: TrainConfig, out: Path):
     return loggers.CSVLogger(exp_name="metrics", log_dir=str(out))
 
 
-def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
-    """The whole job: envs, PPO iterations with checkpoints, plots, held-out evaluation."""
-    from tqdm import tqdm
-
+def _setup(cfg: TrainConfig):
+    """(env, trainer, rows): the training env, the PPO trainer with its curriculum, and the log rows so
+    far (restored with the trainer, the RNGs and the env's sampler from ``cfg.resume``)."""
     from ur10rl.envs import make_env_from_config
-    from ur10rl.rl.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+    from ur10rl.rl.checkpoint import load_checkpoint, set_rng_state
     from ur10rl.rl.curriculum import Curriculum
     from ur10rl.rl.ppo import PPOTrainer
-    from ur10rl.rl.report import plot_training
 
     torch.manual_seed(cfg.seed)
     robot = str(cfg.robot.get("name", "ur10"))
@@ -87,6 +85,17 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
             env._rng.set_state(state["env_rng"])
         rows = state["rows"]
         log.info("resumed from %s at %d frames", cfg.resume, trainer.frames)
+    return env, trainer, rows
+
+
+def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
+    """The whole job: envs, PPO iterations with checkpoints, plots, held-out evaluation, export."""
+    from tqdm import tqdm
+
+    from ur10rl.rl.checkpoint import rng_state, save_checkpoint
+    from ur10rl.rl.report import plot_training
+
+    env, trainer, rows = _setup(cfg)
     stop = {"signal": None}
 
     def _on_signal(signum, _frame):
@@ -131,39 +140,38 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
     events = [e["step"] for e in trainer.curriculum.events]
     plot_training(rows, events, out)
     env.close()
-    held_out = _held_out(cfg, robot, trainer.actor)
-    (out / "eval.json").write_text(
-        json.dumps({"held_out": held_out, "curriculum": trainer.curriculum.events}, indent=2)
-    )
+    held_out = _held_out(cfg, out, trainer.curriculum.events)
     if cfg.export_formats:  # every run directory holds a deployable policy
-        from ur10rl.export import export_run, onnx_available
-
-        formats = tuple(f for f in cfg.export_formats if f != "onnx" or onnx_available())
-        paths = export_run(ckpt, out, formats=formats)
-        log.info("exported %s", ", ".join(str(p.name) for p in paths.values()))
+        _export(cfg, ckpt, out)
     return held_out
 
 
-def _held_out(cfg: TrainConfig, robot: str, actor) -> dict[str, float]:
-    """Episodes from the whole workspace on a seed the training never used (kinematic simulator), the
-    arms following speedJ at the robot's own acceleration (motion.acceleration, what a deployment
-    sends), the latency drawn per episode."""
-    from dataclasses import replace
+def _export(cfg: TrainConfig, ckpt: Path, out: Path) -> None:
+    from ur10rl.export import export_run, onnx_available
 
-    from ur10rl.envs import make_env_from_config
-    from ur10rl.envs.config import MotionRanges
-    from ur10rl.kinematics import load_robot_model
-    from ur10rl.rl.report import evaluate_policy
+    formats = tuple(f for f in cfg.export_formats if f != "onnx" or onnx_available())
+    paths = export_run(ckpt, out, formats=formats)
+    log.info("exported %s", ", ".join(str(p.name) for p in paths.values()))
 
-    a = load_robot_model(robot).motion.acceleration
-    env_cfg = replace(
-        cfg.env, name="kinematic", num_envs=cfg.eval_episodes, seed=cfg.eval_seed, motion=MotionRanges([a, a])
-    )
-    env = make_env_from_config(env_cfg, replace(cfg.task, curriculum_radius=None), robot, cfg.safety)
-    try:
-        return evaluate_policy(env, actor)
-    finally:
-        env.close()
+
+def _held_out(cfg: TrainConfig, out: Path, curriculum: list[dict]) -> dict[str, float]:
+    """``ur10rl-eval checkpoint=<run>``'s evaluation of the checkpoint just written (one evaluator):
+    ``eval_episodes`` pairs from the whole workspace on ``eval_seed`` (no training seed uses it), the
+    kinematic simulator, the arms following speedJ at the robot's own acceleration (motion.acceleration,
+    what a deployment sends) with the latency drawn per episode, the policy's filter inside, every
+    outcome judged from the executed states. Writes eval.json (ur10rl-eval's document plus the
+    curriculum's stage changes); returns the policy's summary."""
+    from ur10rl.evaluation import EvalConfig, evaluate
+
+    job = EvalConfig(
+        checkpoint=str(out / "checkpoint.pt"), episodes=cfg.eval_episodes, seed=cfg.eval_seed, baselines=[],
+        plots=False, trajectories=False,
+    )  # fmt: skip
+    doc = evaluate(job, out)
+    log.info("held-out evaluation (ur10rl-eval checkpoint=%s):\n%s", out, doc["table"])
+    doc["curriculum"] = curriculum
+    (out / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
+    return doc["methods"]["policy"]
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")
@@ -180,8 +188,10 @@ def main(raw: DictConfig) -> None:
 
         out = find_checkpoint(cfg.resume).parent
     result = train(cfg, out)
-    print(f"held-out success rate: {result['success_rate']:.3f} over {int(result['episodes'])} episodes "
-          f"({int(result['emergency_or_protective_stops'])} stops), run dir {out}")  # fmt: skip
+    ends = result["outcomes"]
+    stops = ends["emergency_stop"] + ends["protective_stop"] + ends["collision"]
+    print(f"held-out success rate: {result['success_rate']:.3f} over {result['episodes']} episodes "
+          f"({stops} stops), run dir {out}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ from ur10rl.envs.observations import OBSERVATION_SIZE, build_observation, limite
 from ur10rl.envs.sampling import ReachSampler
 from ur10rl.kinematics import Kinematics, Metrics
 from ur10rl.kinematics.cells import SingularityCells
-from ur10rl.safety import FuzzySafety, Response, SafetyFilter, emergency_response, shaping
+from ur10rl.safety import FuzzySafety, Response, SafetyFilter, emergency_response
 
 __all__ = ["ReachEnv", "SimStep"]
 
@@ -70,7 +70,7 @@ INFO_KEYS = (
     "distance", "manipulability", "condition_number", "sigma_min", "fuzzy_score", "fuzzy_class",
     "response", "executed_response", "mu_min", "limit_gap", "critical_cycles", "warning_cycles",
     "success", "emergency_stop", "protective_stop", "collision",
-    *rewards.REWARD_TERMS, "episode_return",
+    *map(rewards.info_key, rewards.REWARD_TERMS), "episode_return",
 )  # fmt: skip
 _LONG_KEYS = ("fuzzy_class", "response", "executed_response", "critical_cycles", "warning_cycles")
 POOL_PAIRS = 16384  # start/target pairs drawn per call of the sampler (at most 4 per arm)
@@ -320,30 +320,12 @@ class ReachEnv(EnvBase):
         success = (self.distance <= self.task.success_tolerance) & ~stopped
         terminated = success | stopped
         truncated = (self.steps >= self.task.horizon_steps) & ~terminated
-        w = self.task.weights
-        terms = {
-            "r_distance": rewards.tcp_distance_l2(self.shaping_distance),
-            "r_success": rewards.reach_success_bonus(success),
-            "r_progress": rewards.tcp_progress_delta(previous, self.shaping_distance),
-            "p_singularity": shaping.singularity_fuzzy_penalty(fuzzy.score),
-            "p_velocity": shaping.joint_vel_l2(qd_cmd, self.kin.qd_max),
-            "p_limit": rewards.joint_limit_push(
-                (filt["position_limited"] | filt["collision_limited"]).to(torch.bool)
-            ),
-            "p_stop": rewards.stop_indicator(emergency, protective, collision),
-        }
-        gains = (
-            w.distance * terms["r_distance"]
-            + w.success * terms["r_success"]
-            + w.progress * terms["r_progress"]
+        held = (filt["position_limited"] | filt["collision_limited"]).to(torch.bool)
+        x = rewards.RewardInputs(
+            self.shaping_distance, previous, success, fuzzy.score, qd_cmd, self.kin.qd_max, held, stopped
         )
-        costs = (
-            w.singularity * terms["p_singularity"]
-            + w.velocity * terms["p_velocity"]
-            + w.limit * terms["p_limit"]
-            + w.stop * terms["p_stop"]
-        )
-        reward = gains - costs
+        terms = {name: term(x) for name, term in rewards.REWARD_TERMS.items()}
+        reward = rewards.weighted_sum(terms, self.task.weights)
         self.episode_return = self.episode_return + reward.float()
         info = self._info(state.metrics, fuzzy, success, emergency, protective, collision, terms, executed)
         info["response"] = filt["response"].to(torch.long)
@@ -399,6 +381,6 @@ class ReachEnv(EnvBase):
         for k, v in executed.items():
             out[k] = v if k in _LONG_KEYS else v.float()
         for k in rewards.REWARD_TERMS:
-            out[k] = terms[k].float() if terms is not None else zero
+            out[rewards.info_key(k)] = terms[k].float() if terms is not None else zero
         out["episode_return"] = self.episode_return.clone()
         return TensorDict(out, batch_size=[n], device=self.device)

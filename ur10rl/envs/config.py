@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-__all__ = ["EnvConfig", "MotionRanges", "Plane", "RewardWeights", "ShapingDistance", "TaskConfig"]
+__all__ = ["EnvConfig", "MotionRanges", "Plane", "ShapingDistance", "TaskConfig"]
 
 
 class Plane(StrEnum):
@@ -23,19 +23,6 @@ class ShapingDistance(StrEnum):
 
     euclidean = "euclidean"  # straight, the paper's eq. (4)
     path = "path"  # along the way the base can turn without passing its limit (ours)
-
-
-@dataclass
-class RewardWeights:
-    """Weights of the reward terms of eq. (4) (see ``ur10rl/envs/rewards.py``)."""
-
-    distance: float = 0.1
-    success: float = 10.0
-    progress: float = 10.0
-    singularity: float = 0.1
-    velocity: float = 0.01
-    limit: float = 0.1
-    stop: float = 50.0
 
 
 @dataclass
@@ -53,7 +40,8 @@ class TaskConfig:
     collision_free_samples: bool = True
     targets_in_start_cell: bool = True
     shaping_distance: ShapingDistance = ShapingDistance.path
-    weights: RewardWeights = field(default_factory=RewardWeights)
+    # one signed weight per term of ``rewards.REWARD_TERMS`` (gain > 0, cost < 0); the task YAML sets them
+    weights: dict[str, float] = field(default_factory=dict)
 
     @property
     def horizon_steps(self) -> int:
@@ -71,6 +59,15 @@ class TaskConfig:
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"task config: invalid {', '.join(bad)} in {self}")
+        from ur10rl.envs.rewards import REWARD_TERMS
+
+        problems = [f"no weight for term {k!r}" for k in REWARD_TERMS if k not in self.weights]
+        problems += [f"unknown term {k!r}" for k in self.weights if k not in REWARD_TERMS]
+        if problems:
+            raise ValueError(
+                f"task.weights: {'; '.join(problems)} (the terms of ur10rl/envs/rewards.py: "
+                f"{', '.join(REWARD_TERMS)})"
+            )
         return self
 
 

@@ -2,8 +2,9 @@
 
 One episode per (start, target) row with B = 1, joined with ``Rollout.stack``:
 
-1. the controller's own joint move to the start (moveJ, outside the episode and outside the monitor:
-   Algorithm 5 judges motion near singularities, and an arm that it stopped must be able to move away);
+1. the controller's own joint move to the start (``ur10rl.robot.move_to_start``: moveJ, outside the
+   episode and outside the monitor: Algorithm 5 judges motion near singularities, and an arm that it
+   stopped must be able to move away);
 2. ``ur10rl.robot.run_episode`` with the method as its policy (each ``StepCommand`` is executed as is:
    the method has filtered, or deliberately not), under a fresh safety monitor (Algorithm 4) whose
    events go to the run directory's JSON-lines file tagged with the method and episode;
@@ -37,13 +38,6 @@ from ur10rl.evaluation.rollout import Outcome, Rollout
 __all__ = ["EpisodesAborted", "RobotRunner", "backend_config", "monitor_config"]
 
 log = logging.getLogger("ur10rl.evaluation.robot")
-
-_OUTCOMES = {
-    "reached": Outcome.SUCCESS,
-    "timeout": Outcome.TIMEOUT,
-    "emergency_stop": Outcome.EMERGENCY_STOP,
-    "aborted": Outcome.ABORTED,
-}
 
 
 class EpisodesAborted(RuntimeError):
@@ -192,10 +186,8 @@ class RobotRunner:
         return Rollout.stack(parts)
 
     def _episode(self, controller: Controller, start: Tensor, target: Tensor, name: str, index: int):
-        from ur10rl.robot.episode import EpisodeInterrupted, EpisodeResult, run_episode
-        from ur10rl.robot.episode import Outcome as RobotOutcome
-
-        robot, task = self.robot, self.task
+        """One episode: the move to ``start`` (outside the monitor), then ``run_episode``; the result and
+        the controller's commands."""
         commands: list[StepCommand] = []
         goal = target.double().tolist()
 
@@ -203,48 +195,52 @@ class RobotRunner:
             commands.append(controller(q, qd, tgt))
             return commands[-1]
 
-        def aborted(reason: str) -> EpisodeResult:
-            return EpisodeResult(RobotOutcome.ABORTED, reason, goal, self.dt, float(robot.period), 0.0)
-
-        robot.set_speed_scale(1.0)
+        self.robot.set_speed_scale(1.0)
         if hasattr(controller, "reset"):
             controller.reset()  # a new episode: the policy's latch and previous command
+        failed = self._move_to_start(start, goal)
+        if failed is not None:
+            return failed, commands
+        return self._run_episode(policy, goal, name, index), commands
+
+    def _ended(self, outcome, reason: str, goal: list[float]):
+        """An ``EpisodeResult`` of no steps: the episode ended before or around ``run_episode``."""
+        from ur10rl.robot.episode import EpisodeResult
+
+        return EpisodeResult(outcome, reason, goal, self.dt, float(self.robot.period), 0.0)
+
+    def _move_to_start(self, start: Tensor, goal: list[float]):
+        """``ur10rl.robot.move_to_start``; None when the arm is there, else the episode's result."""
+        from ur10rl.robot.episode import NOT_AT_START, move_to_start
+
+        robot = self.robot
+        q = start.double().numpy()
         try:
-            moved = robot.move_j(
-                start.double().numpy(), self.move_speed, self.move_acceleration, self.move_timeout
+            failed = move_to_start(
+                robot, q, self._q_min, self._q_max, self.move_speed, self.move_acceleration, self.move_timeout
             )
         except KeyboardInterrupt:
             robot.stop()
-            return aborted("interrupted by the operator (Ctrl-C) during the move to the start"), commands
+            reason = "interrupted by the operator (Ctrl-C) during the move to the start"
+            return self._ended(Outcome.ABORTED, reason, goal)
         except RuntimeError as err:
             robot.stop()
-            return aborted(f"could not move to the start configuration: {err}"), commands
-        if not moved:
-            from ur10rl.robot.monitor import validate_state
+            return self._ended(Outcome.ABORTED, f"{NOT_AT_START}: {err}", goal)
+        return None if failed is None else self._ended(*failed, goal)
 
-            s = robot.state()
-            bad = validate_state(s, self._q_min, self._q_max)
-            if s.link_error is None and bad is not None:  # as run_episode treats it: an emergency stop
-                robot.halt(bad, protective=True)
-                reason = f"could not move to the start configuration: {bad}"
-                return EpisodeResult(
-                    RobotOutcome.EMERGENCY_STOP, reason, goal, self.dt, robot.period, 0.0
-                ), commands
-            why = robot.halted or s.link_error or ("protective stop" if s.protective_stop else None)
-            if why is None and not s.program_running:
-                why = "the controller program that takes commands stopped"
-            why = why or f"not there within {self.move_timeout} s"
-            return aborted(f"could not move to the start configuration: {why}"), commands
+    def _run_episode(self, policy, goal: list[float], name: str, index: int):
+        """``ur10rl.robot.run_episode`` under a fresh monitor; its result (aborted if it raised)."""
         from ur10rl.robot.config import make_monitor
+        from ur10rl.robot.episode import EpisodeInterrupted, run_episode
 
+        robot, task, b = self.robot, self.task, self.backend
         monitor = None
         if self.monitor_cfg is not None:
             title = f"{name} episode {index + 1} ({robot.model} @ {getattr(robot, 'host', '-')})"
             monitor = make_monitor(robot, self.monitor_cfg, self.out, title=title, thresholds=self.thresholds)
             monitor.context = {"method": name, "episode": index}
-        b = self.backend
         try:
-            result = run_episode(
+            return run_episode(
                 robot,
                 policy,
                 goal,
@@ -260,25 +256,21 @@ class RobotRunner:
                 thresholds=self.thresholds,
             )  # the controller is not the policy module: run_episode sends speedJ at b.acceleration
         except EpisodeInterrupted as err:
-            result = err.result
+            return err.result
         except RuntimeError as err:  # ur_rtde or the policy failed; run_episode has stopped the robot
             log.exception("%s episode %d failed", name, index + 1)
-            result = aborted(f"{type(err).__name__}: {err}")
-        return result, commands
+            return self._ended(Outcome.ABORTED, f"{type(err).__name__}: {err}", goal)
 
     def _judge(self, result) -> tuple[Outcome, str | None]:
         """The episode's ``Outcome``, and why the evaluation cannot go on (None: it can).
 
         Checked after every episode, whatever its outcome: the arm may also have stopped badly after
         the episode ended (a joint limit while braking)."""
-        from ur10rl.robot.episode import PROTECTIVE_STOP_REASON
         from ur10rl.robot.monitor import validate_state
 
-        outcome = _OUTCOMES[result.outcome.value]
+        outcome = Outcome(result.outcome)
         if outcome is Outcome.ABORTED:
             return outcome, result.reason or "aborted"
-        if outcome is Outcome.EMERGENCY_STOP and result.reason == PROTECTIVE_STOP_REASON:
-            outcome = Outcome.PROTECTIVE_STOP  # the controller's own stop, as the env's joint-limit stop
         then = f"{result.reason}; then" if result.reason else f"after the episode ({outcome.name.lower()})"
         try:
             s = self.robot.state()

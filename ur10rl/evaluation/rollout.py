@@ -3,26 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from enum import IntEnum
 from typing import Any
 
 import torch
 from torch import Tensor
 
+from ur10rl.outcome import Outcome
+
 __all__ = ["Outcome", "Rollout"]
-
-
-class Outcome(IntEnum):
-    """How an episode ended (first that applies)."""
-
-    SUCCESS = 0
-    EMERGENCY_STOP = 1
-    PROTECTIVE_STOP = 2
-    COLLISION = 3
-    TIMEOUT = 4
-    NO_PLAN = 5  # the classical planner found no IK goal
-    ABORTED = 6  # a robot backend lost the controller (link lost or stale, control program gone, Ctrl-C)
-    LIMIT_PINNED = 7  # timed out with a joint held at its position limit (``metrics.PIN_BAND_RAD``)
 
 
 _STATES = ("q", "qd", "tcp")

@@ -52,6 +52,7 @@ def load_subject(cfg: EvalConfig) -> Subject:
     from omegaconf import OmegaConf
 
     from ur10rl.envs.config import TaskConfig
+    from ur10rl.paths import conf_dir
     from ur10rl.safety import SafetyConfig
     from ur10rl.safety.config import as_config
 
@@ -80,13 +81,16 @@ def load_subject(cfg: EvalConfig) -> Subject:
         raise FileNotFoundError(f"{meta_path} is missing: ur10rl-export writes it beside policy.pt")
     meta = json.loads(meta_path.read_text())
     # the run's whole task (plane, target sampling, ...); a policy.json from before it was stored
-    # has only the timing and the tolerance
+    # has only the timing and the tolerance: the rest is the default task's (conf/task/reach3d.yaml)
     task = meta.get("task") or {
         "dt": meta["dt_s"],
         "horizon_s": meta["horizon_s"],
         "success_tolerance": meta["success_tolerance_m"],
     }
-    node = OmegaConf.merge(OmegaConf.structured(TaskConfig), task, {"curriculum_radius": None})
+    base = OmegaConf.structured(TaskConfig)
+    if "task" not in meta:
+        base = OmegaConf.merge(base, OmegaConf.load(conf_dir() / "task" / "reach3d.yaml"))
+    node = OmegaConf.merge(base, task, {"curriculum_radius": None})
     task_cfg = OmegaConf.to_object(node).validate()
     safety = as_config(meta["safety_filter"]["config"], SafetyConfig)
     module = torch.jit.load(str(path), map_location="cpu")
@@ -190,73 +194,108 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
         EvaluationAborted: a robot backend lost its robot mid-run, after eval.json was written.
     """
     from ur10rl.kinematics import load_kinematics
-    from ur10rl.safety import FuzzySafety
-    from ur10rl.safety.emergency import EmergencyThresholds
 
     cfg.validate()
     subject = load_subject(cfg)
     kin64 = load_kinematics(subject.robot, dtype=torch.float64)
     starts, targets = _pairs(cfg, subject, kin64)
     methods, planner = _controllers(cfg, subject, kin64)
-    fuzzy = FuzzySafety.from_config(subject.safety.fuzzy, dtype=torch.float64)
-    capsules = CapsuleCollision(kin64.model).to(torch.float64)
     out = Path(out)
     runner = BACKENDS[str(cfg.backend)].from_eval(cfg, subject, out)  # a robot connects (and is checked) here
-    results, summaries, files, details = {}, {}, {}, {}
-    aborted: dict[str, Any] | None = None
     try:
         out.mkdir(parents=True, exist_ok=True)
-        for name, controller in methods.items():
-            try:
-                rollout = runner.run(controller, starts, targets, name=name)
-            except EpisodesAborted as err:
-                rollout = err.rollout
-                aborted = {
-                    "method": name,
-                    "episode": err.episode,
-                    "reason": str(err),
-                    "methods_not_run": list(methods)[list(methods).index(name) + 1 :],
-                }
-            if name == "classical" and planner is not None and planner.planned is not None:
-                unplanned = ~planner.planned_for(rollout.targets) & (rollout.outcome == int(Outcome.TIMEOUT))
-                rollout.outcome = torch.where(unplanned, int(Outcome.NO_PLAN), rollout.outcome)
-            derived = derive(rollout, kin64, fuzzy, capsules)
-            rollout.outcome = judge_executed(
-                rollout, derived, contacts=not getattr(runner, "checks_contacts", True)
-            )
-            results[name], summaries[name] = (rollout, derived), summarize(rollout, derived)
-            if rollout.details is not None:
-                details[name] = rollout.details
-            if cfg.trajectories:
-                files[f"trajectories_{name}"] = save_trajectories(
-                    out / f"trajectories_{name}.npz", rollout, derived
-                ).name
-            if aborted is not None:
-                break
+        runs = _run_methods(cfg, subject, runner, methods, planner, kin64, (starts, targets), out)
     finally:
         runner.close()
     if cfg.plots:
+        from ur10rl.safety.emergency import EmergencyThresholds
+
         thresholds = EmergencyThresholds.from_config(subject.safety.emergency)
-        for path in plot_methods(out, results, cfg.plot_episodes, thresholds):
-            files[path.stem] = path.name
-    notes = []
-    if cfg.backend == Backend.ursim:
-        if runner.monitor_cfg is not None and "no_safety" in methods:
-            notes.append(
-                "the safety monitor (Algorithm 4) watches every method, no_safety included: that "
-                "ablation removes the filter in front of the policy, not the monitor"
-            )
-        notes.append(
-            "TCP, distances and success come from the robot's actual_TCP_pose; the moveJ to each "
-            "start is outside the episode"
+        for path in plot_methods(out, runs.results, cfg.plot_episodes, thresholds):
+            runs.files[path.stem] = path.name
+    doc = _document(cfg, subject, runner, methods, runs, int(starts.shape[0]))
+    (out / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
+    if runs.aborted is not None:
+        raise EvaluationAborted(f"evaluation aborted: {runs.aborted['reason']}", doc)
+    return doc
+
+
+@dataclass
+class _Runs:
+    """What the methods did: (rollout, derived) and the summary per method, the files written, a robot
+    backend's per-episode details, and where a robot backend aborted (None: every method ran)."""
+
+    results: dict[str, tuple[Rollout, Any]]
+    summaries: dict[str, dict[str, Any]]
+    files: dict[str, str]
+    details: dict[str, Any]
+    aborted: dict[str, Any] | None
+
+
+def _run_methods(cfg, subject, runner, methods, planner, kin64, pairs, out: Path) -> _Runs:
+    """Each method on the pairs in turn, judged from the states the arm went through."""
+    from ur10rl.safety import FuzzySafety
+
+    fuzzy = FuzzySafety.from_config(subject.safety.fuzzy, dtype=torch.float64)
+    capsules = CapsuleCollision(kin64.model).to(torch.float64)
+    runs = _Runs({}, {}, {}, {}, None)
+    for name, controller in methods.items():
+        try:
+            rollout = runner.run(controller, *pairs, name=name)
+        except EpisodesAborted as err:
+            rollout = err.rollout
+            runs.aborted = {
+                "method": name,
+                "episode": err.episode,
+                "reason": str(err),
+                "methods_not_run": list(methods)[list(methods).index(name) + 1 :],
+            }
+        if name == "classical" and planner is not None and planner.planned is not None:
+            unplanned = ~planner.planned_for(rollout.targets) & (rollout.outcome == int(Outcome.TIMEOUT))
+            rollout.outcome = torch.where(unplanned, int(Outcome.NO_PLAN), rollout.outcome)
+        derived = derive(rollout, kin64, fuzzy, capsules)
+        rollout.outcome = judge_executed(
+            rollout, derived, contacts=not getattr(runner, "checks_contacts", True)
         )
-    table = format_table(summaries)
-    doc = {
-        "status": "complete" if aborted is None else "aborted",
+        runs.results[name], runs.summaries[name] = (rollout, derived), summarize(rollout, derived)
+        if rollout.details is not None:
+            runs.details[name] = rollout.details
+        if cfg.trajectories:
+            path = save_trajectories(out / f"trajectories_{name}.npz", rollout, derived)
+            runs.files[f"trajectories_{name}"] = path.name
+        if runs.aborted is not None:
+            break
+    return runs
+
+
+def _notes(cfg: EvalConfig, runner, methods) -> list[str]:
+    if cfg.backend != Backend.ursim:
+        return []
+    notes = []
+    if runner.monitor_cfg is not None and "no_safety" in methods:
+        notes.append(
+            "the safety monitor (Algorithm 4) watches every method, no_safety included: that "
+            "ablation removes the filter in front of the policy, not the monitor"
+        )
+    notes.append(
+        "TCP, distances and success come from the robot's actual_TCP_pose; the moveJ to each "
+        "start is outside the episode"
+    )
+    return notes
+
+
+def _document(
+    cfg: EvalConfig, subject: Subject, runner, methods, runs: _Runs, episodes: int
+) -> dict[str, Any]:
+    """The eval.json document."""
+    notes = _notes(cfg, runner, methods)
+    table = format_table(runs.summaries)
+    doc: dict[str, Any] = {
+        "status": "complete" if runs.aborted is None else "aborted",
         "source": subject.source,
         "robot": subject.robot,
         "backend": str(cfg.backend),
-        "episodes": int(starts.shape[0]),
+        "episodes": episodes,
         "held_out": {
             "preset": None if cfg.preset is None else str(cfg.preset),
             "starts_file": cfg.eval.starts_file,
@@ -266,26 +305,23 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
         "dt_s": subject.task.dt,
         "horizon_s": subject.task.horizon_s,
         "success_tolerance_m": subject.task.success_tolerance,
-        "methods": summaries,
-        "files": files,
+        "methods": runs.summaries,
+        "files": runs.files,
         "config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str)),
         "table": table,
     }
     if cfg.backend == Backend.ursim:
         doc["robot_backend"] = runner.describe()
         if runner.monitor_cfg is not None and runner.monitor_cfg.events is not None:
-            files["monitor_events"] = runner.monitor_cfg.events
-        doc["episode_results"] = details
+            runs.files["monitor_events"] = runner.monitor_cfg.events
+        doc["episode_results"] = runs.details
     if notes:
         doc["notes"] = notes
-    if aborted is not None:
-        doc["aborted"] = aborted
+    if runs.aborted is not None:
+        doc["aborted"] = runs.aborted
     if cfg.preset == Preset.paper_demo:
-        doc["paper_demo"] = _demo_report(subject, results)
+        doc["paper_demo"] = _demo_report(subject, runs.results)
         doc["table"] = table = table + "\n" + _demo_line(doc["paper_demo"])
     if notes:
         doc["table"] = table + "".join(f"\nnote: {n}" for n in notes)
-    (out / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
-    if aborted is not None:
-        raise EvaluationAborted(f"evaluation aborted: {aborted['reason']}", doc)
     return doc

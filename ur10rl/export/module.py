@@ -7,7 +7,7 @@
     info = policy.forward_with_info(q, qd, target)   # the same step, with its flags
 
 Inside, in the order the reach env runs them (``ur10rl/envs/base.py``): the closed-form kinematics
-(FK, Jacobian, metrics), the soft fuzzy score, ``build_observation``, the actor network (its
+(FK, Jacobian, metrics), the soft fuzzy score, the ``Observation`` table, the actor network (its
 ``RunningNorm`` first), the deterministic action, scaling by the joint speed limits and, by default,
 the ``SafetyFilter`` (Algorithm 5 on the measured state, the barrier, the braking-aware check), told
 speedJ's acceleration ``acceleration`` (rad/s^2: what the deployer sends; ``set_acceleration``) and the
@@ -32,7 +32,7 @@ No ``from __future__ import annotations`` here: TorchScript reads the class-leve
 import torch
 from torch import Tensor, nn
 
-from ur10rl.envs.observations import build_observation
+from ur10rl.envs.observations import Observation
 from ur10rl.kinematics import Kinematics
 from ur10rl.safety import FuzzySafety, SafetyFilter
 
@@ -79,6 +79,7 @@ class DeployedPolicy(nn.Module):
         self.kinematics = kinematics.module
         self.collision = collision
         self.fuzzy = fuzzy
+        self.observation = Observation()
         self.actor = actor_net
         self.safety_filter = safety_filter
         self.with_filter = safety_filter is not None
@@ -124,7 +125,7 @@ class DeployedPolicy(nn.Module):
         tcp = pose[..., :3, 3]
         score = self.fuzzy(mu, kappa, qd.abs().mean(-1), False, None).score
         separation = self.collision.separations(q)
-        obs = build_observation(
+        obs = self.observation(
             q, qd, target, tcp, mu, kappa, sigma_min, score, self.q_max, self.qd_max, self.acceleration,
             qd_prev, separation.amin(-1),
         )  # fmt: skip

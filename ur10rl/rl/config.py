@@ -35,21 +35,27 @@ class LoggerConfig:
 
 @dataclass
 class TrainConfig:
-    robot: dict[str, Any] = field(default_factory=dict)
+    """``conf/train.yaml``. Its own defaults are that file's values (``tests/test_config_defaults.py``
+    keeps them equal). A group's node defaults to its dataclass, whose defaults are the group member
+    ``conf/train.yaml`` picks; ``robot``, ``safety`` and ``curriculum`` have no default here: their
+    group files are the only source (the robot description; Algorithm 5's numbers; ``conf/train.yaml``
+    changes ``conf/curriculum/paper.yaml``'s window)."""
+
+    robot: dict[str, Any] = MISSING  # conf/robot/ur10.yaml: a RobotModel description
     env: EnvConfig = field(default_factory=EnvConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
     safety: SafetyConfig = MISSING  # conf/safety/default.yaml: Algorithm 5, the filter, the fuzzy layer
     algo: PPOConfig = field(default_factory=PPOConfig)
-    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    curriculum: CurriculumConfig = MISSING  # conf/curriculum/paper.yaml, window from conf/train.yaml
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
-    total_frames: int = 20_000_000
-    time_budget_s: float | None = None  # stop collecting after this much wall time
+    total_frames: int = 60_000_000
+    time_budget_s: float | None = 760.0  # s of PPO iterations, then stop collecting; None: no budget
     checkpoint_every: int = 10  # iterations
-    eval_episodes: int = 500  # held-out episodes at the end, whole workspace
+    eval_episodes: int = 1000  # held-out episodes at the end, whole workspace
     eval_seed: int = 12345  # differs from training seeds
     resume: str | None = None  # a run directory or checkpoint file
-    export_formats: list[str] = field(default_factory=lambda: ["pt", "pt2", "onnx"])  # ur10rl-export
+    export_formats: list[str] = field(default_factory=lambda: ["pt", "pt2"])  # ur10rl-export
 
     def validate(self) -> TrainConfig:
         bad = []

@@ -35,9 +35,18 @@ class Stage:
 
 @dataclass
 class CurriculumConfig:
+    """The stages (``conf/curriculum/*.yaml``); the defaults are the paper's (``paper.yaml``, §IV.C)."""
+
     name: str = "paper"
     window: int = 20
-    stages: list[Stage] = field(default_factory=lambda: [Stage(None, 1.0)])
+    stages: list[Stage] = field(
+        default_factory=lambda: [Stage(0.10, 0.60), Stage(0.15, 0.70), Stage(0.20, 0.80), Stage(None, 0.85)]
+    )
+
+    @classmethod
+    def whole_workspace(cls) -> CurriculumConfig:
+        """No curriculum (``none.yaml``): one stage, targets anywhere."""
+        return cls(name="none", stages=[Stage(None, 1.0)])
 
 
 class Curriculum:

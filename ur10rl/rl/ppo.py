@@ -23,7 +23,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from ur10rl.envs.observations import OBSERVATION_SIZE
-from ur10rl.envs.rewards import REWARD_TERMS
+from ur10rl.envs.rewards import REWARD_TERMS, info_key
 from ur10rl.rl.curriculum import Curriculum
 from ur10rl.rl.models import make_actor_critic
 
@@ -233,8 +233,8 @@ def episode_stats(batch: TensorDictBase) -> dict[str, float]:
         "distance_final": float(info["distance"][done].mean()) if done.any() else math.nan,
         "episode_return": float(info["episode_return"][done].mean()) if done.any() else math.nan,
     }
-    for key in REWARD_TERMS:
-        out[f"reward_terms/{key}"] = float(info[key].mean())
+    for name in REWARD_TERMS:
+        out[f"reward_terms/{name}"] = float(info[info_key(name)].mean())
     classes = info["fuzzy_class"].reshape(-1)
     hist = torch.bincount(classes.clamp_min(0), minlength=6).float() / max(classes.numel(), 1)
     for i, share in enumerate(hist.tolist()[:6]):

@@ -18,6 +18,7 @@ from typing import Any
 _EXPORTS = {
     "GuardedRobot": "base",
     "ModelMismatchError": "base",
+    "MoveResult": "base",
     "Robot": "base",
     "RobotConnectionError": "base",
     "RobotError": "base",
@@ -33,8 +34,10 @@ _EXPORTS = {
     "paper_demo": "demo",
     "EpisodeInterrupted": "episode",
     "EpisodeResult": "episode",
+    "EpisodeSettings": "episode",
     "Outcome": "episode",
     "StepRecord": "episode",
+    "move_to_start": "episode",
     "run_episode": "episode",
     "SafetyMonitor": "monitor",
     "validate_state": "monitor",

@@ -23,6 +23,7 @@ import numpy as np
 __all__ = [
     "GuardedRobot",
     "ModelMismatchError",
+    "MoveResult",
     "Robot",
     "RobotConnectionError",
     "RobotError",
@@ -70,6 +71,22 @@ class RobotState:
     program_running: bool = True
 
 
+@dataclass(frozen=True)
+class MoveResult:
+    """What ``move_j`` did: true when the arm arrived, else ``reason`` says why it gave up (the arm is
+    stopped then): the latch's reason, the link error, "protective stop", non-finite joint data, the
+    stopped controller program, or the timeout."""
+
+    reason: str | None = None
+
+    @property
+    def arrived(self) -> bool:
+        return self.reason is None
+
+    def __bool__(self) -> bool:
+        return self.reason is None
+
+
 @runtime_checkable
 class Robot(Protocol):
     """A UR arm the episode runner and the safety monitor drive.
@@ -104,10 +121,10 @@ class Robot(Protocol):
 
     def move_j(
         self, q: np.ndarray, speed: float = 1.05, acceleration: float = 1.4, timeout: float = 60.0
-    ) -> bool:
+    ) -> MoveResult:
         """Move to joint positions ``q`` (6,) rad (moveJ: speed rad/s, acceleration rad/s^2) and wait;
-        False if halted, the link failed, the joint data is not finite, the controller program stopped
-        or ``timeout`` s passed (the arm is stopped then)."""
+        a false ``MoveResult`` with the reason if halted, the link failed, the joint data is not finite,
+        the controller program stopped or ``timeout`` s passed (the arm is stopped then)."""
         ...
 
     def stop(self, deceleration: float | None = None) -> None:
@@ -205,30 +222,42 @@ class GuardedRobot:
 
     def move_j(
         self, q: np.ndarray, speed: float = 1.05, acceleration: float = 1.4, timeout: float = 60.0
-    ) -> bool:
+    ) -> MoveResult:
         q = self._vector(q, "q")
         with self._lock:
             if self._halted is not None:
-                return False
+                return MoveResult(self._halted)
             self._move_j(q, float(speed), float(acceleration))
             self._mode = "move"
         deadline = _time.monotonic() + timeout
         while _time.monotonic() < deadline:
             s = self.state()
-            finite = bool(np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.qd)))
-            if self._halted is not None or s.link_error is not None or s.protective_stop:
+            why = self._move_fault(s)
+            if why is not None:
                 self.stop()
-                return False
-            if not finite or not s.program_running:  # bad data, or the program that moves the arm is gone
-                self.stop()
-                return False
+                return MoveResult(why)
             if np.max(np.abs(s.q - q)) < 1e-3 and np.max(np.abs(s.qd)) < 1e-2:
                 with self._lock:
                     self._mode = None
-                return True
+                return MoveResult()
             _time.sleep(self.period)
         self.stop()
-        return False
+        return MoveResult(f"not there within {timeout} s")
+
+    def _move_fault(self, s: RobotState) -> str | None:
+        """Why a move cannot go on with reading ``s``, or None."""
+        if self._halted is not None:
+            return self._halted
+        if s.link_error is not None:
+            return s.link_error
+        if s.protective_stop:
+            return "protective stop"
+        for name, v in (("q", s.q), ("qd", s.qd)):  # bad data: the arm's state is unknown
+            if not np.all(np.isfinite(v)):
+                return f"non-finite joint data from the robot: {name}={np.asarray(v).tolist()}"
+        if not s.program_running:  # the program that moves the arm is gone
+            return "the controller program that takes commands stopped"
+        return None
 
     def stop(self, deceleration: float | None = None) -> None:
         a = self.default_deceleration if deceleration is None else float(deceleration)

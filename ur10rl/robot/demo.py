@@ -60,7 +60,7 @@ def paper_demo(model: str, result: Any | None = None) -> dict[str, Any]:
     }
     if result is not None:
         outcome, final_tcp = _field(result, "outcome"), _field(result, "final_tcp")
-        report["outcome"] = str(getattr(outcome, "value", outcome))
+        report["outcome"] = str(getattr(outcome, "label", outcome))  # an Outcome, or already its label
         report["final_tcp"] = final_tcp
         report["final_distance"] = _field(result, "final_distance")
         if final_tcp is not None:

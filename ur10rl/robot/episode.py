@@ -20,16 +20,20 @@ next step. A policy is one of:
 * an evaluation controller that filters itself, returning an object with ``qd_cmd`` (executed as is),
   ``qd_policy`` and ``emergency_stop`` (pass ``safety_filter=None`` then).
 
-Outcomes: ``reached`` (TCP, from the robot's own ``actual_TCP_pose``, within ``tolerance`` of the
-target), ``timeout``, ``emergency_stop`` (the monitor, the filter, bad joint data, a non-finite command,
-a protective stop) and ``aborted`` (link lost or stale, control program gone, Ctrl-C). The robot is
+Outcomes (``ur10rl.outcome.Outcome``, the type every runner shares): ``SUCCESS`` (TCP, from the robot's
+own ``actual_TCP_pose``, within ``tolerance`` of the target), ``TIMEOUT``, ``EMERGENCY_STOP`` (the
+monitor, the filter, bad joint data, a non-finite command), ``PROTECTIVE_STOP`` (the controller is in
+a protective stop) and ``ABORTED`` (link lost or stale, control program gone, Ctrl-C). The robot is
 stopped on every exit path. Ctrl-C raises ``EpisodeInterrupted`` (a KeyboardInterrupt carrying the
 partial result) after the stop.
+
+``run_episode`` gathers its numbers in ``EpisodeSettings`` and runs ``_Episode``; ``move_to_start`` is
+the move to an episode's start configuration (moveJ) that it and the ursim evaluation share.
 """
 
 from __future__ import annotations
 
-import enum
+import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
@@ -39,21 +43,26 @@ import numpy as np
 import torch
 
 from ur10rl.kinematics import load_kinematics
-from ur10rl.robot.base import Robot, RobotConnectionError
+from ur10rl.outcome import Outcome
+from ur10rl.robot.base import Robot, RobotConnectionError, RobotState
 from ur10rl.robot.monitor import SafetyMonitor, validate_state
 from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency_response
 
-__all__ = ["EpisodeInterrupted", "EpisodeResult", "Outcome", "StepRecord", "run_episode"]
+__all__ = [
+    "EpisodeInterrupted",
+    "EpisodeResult",
+    "EpisodeSettings",
+    "Outcome",
+    "StepRecord",
+    "move_to_start",
+    "run_episode",
+]
+
+log = logging.getLogger("ur10rl.robot.episode")
 
 Policy = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], Any]
 PROTECTIVE_STOP_REASON = "the controller is in a protective stop"  # the reason when the controller stopped
-
-
-class Outcome(enum.StrEnum):
-    REACHED = "reached"
-    TIMEOUT = "timeout"
-    EMERGENCY_STOP = "emergency_stop"
-    ABORTED = "aborted"
+NOT_AT_START = "could not move to the start configuration"  # how a failed move to the start begins
 
 
 @dataclass
@@ -137,7 +146,7 @@ class EpisodeResult:
 
     @property
     def success(self) -> bool:
-        return self.outcome == Outcome.REACHED
+        return self.outcome == Outcome.SUCCESS
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The steps as arrays over T steps: q, qd, tcp, policy_command, command (T, 6); t, controller_time,
@@ -151,7 +160,7 @@ class EpisodeResult:
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        d["outcome"] = self.outcome.value
+        d["outcome"] = self.outcome.label
         return d
 
 
@@ -184,50 +193,346 @@ def _check_policy(policy: Policy) -> bool:
     return sees and bool(getattr(policy, "with_filter", False))
 
 
-def _decide(
-    policy: Policy,
-    self_filtered: bool,
-    filt: SafetyFilter | None,
-    q: np.ndarray,
-    qd: np.ndarray,
-    goal: torch.Tensor,
-    previous: np.ndarray,
-    acceleration: float,
-) -> tuple[np.ndarray, np.ndarray, str | None]:
-    """One policy step: (policy command, command to hold, emergency-stop reason or None), (6,) rad/s."""
-    args = (
-        torch.as_tensor(q, dtype=torch.float32).reshape(1, 6),
-        torch.as_tensor(qd, dtype=torch.float32).reshape(1, 6),
-        goal,
-    )
-    zero = np.zeros(6)
-    if self_filtered:  # an exported policy: its own filter and latch
-        info = policy.forward_with_info(*args)
-        raw, command = _as_command(info["qd_policy"]), _as_command(info["qd_cmd"])
-        if bool(torch.as_tensor(info["emergency_stop"]).any()):
-            return raw, zero, "the policy's safety filter: Algorithm 5 emergency stop (latched until reset)"
-    else:
-        out = policy(*args)
-        if hasattr(out, "qd_cmd"):  # an evaluation controller's StepCommand: filtered already, its own latch
-            raw = _as_command(getattr(out, "qd_policy", out.qd_cmd))
-            command = _as_command(out.qd_cmd)
-            if bool(torch.as_tensor(getattr(out, "emergency_stop", False)).any()):
-                return raw, zero, "the controller's safety filter stopped the arm"
-        else:
-            raw = command = _as_command(out)
-    for name, v in (("policy", raw), ("filtered", command)):
-        if v.shape != (6,) or not np.all(np.isfinite(v)):
-            recorded = raw if raw.shape == (6,) else zero
-            return recorded, zero, f"{name} command is non-finite or malformed: {v.tolist()}"
-    if filt is not None:
-        t = lambda x: torch.from_numpy(np.asarray(x, dtype=np.float64)).reshape(1, 6)  # noqa: E731
-        safe, info = filt(
-            t(q), t(qd), t(command), None, torch.tensor([acceleration], dtype=torch.float64), t(previous)
+@dataclass(frozen=True)
+class EpisodeSettings:
+    """The numbers of one episode (``run_episode``'s arguments of the same names).
+
+    Attributes:
+        dt: the policy's control period, s; tolerance: success radius, m; timeout_s: wall-clock limit, s.
+        acceleration: speedJ acceleration, rad/s^2 (None: the robot's ``motion.acceleration``).
+        mode: "speed" or "servo"; servo_lookahead (s), servo_gain: servoJ's.
+        start: (6,) rad to moveJ to first (None: where the arm is), at move_speed rad/s and
+            move_acceleration rad/s^2.
+    """
+
+    dt: float
+    tolerance: float = 0.02
+    timeout_s: float = 10.0
+    acceleration: float | None = None
+    mode: str = "speed"
+    servo_lookahead: float = 0.1
+    servo_gain: float = 300.0
+    start: Sequence[float] | None = None
+    move_speed: float = 1.05
+    move_acceleration: float = 1.4
+
+    def validate(self) -> EpisodeSettings:
+        """``self``; raises ValueError on an unknown mode or dt <= 0."""
+        if self.mode not in ("speed", "servo"):
+            raise ValueError(f"mode must be 'speed' or 'servo', got {self.mode!r}")
+        if not self.dt > 0.0:
+            raise ValueError(f"dt must be > 0 s, got {self.dt}")
+        return self
+
+
+def move_to_start(
+    robot: Robot,
+    start: Sequence[float],
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    speed: float = 1.05,
+    acceleration: float = 1.4,
+    timeout: float = 60.0,
+) -> tuple[Outcome, str] | None:
+    """moveJ to ``start`` (6,) rad and wait (``robot.move_j``). None when the arm is there; else the
+    episode's outcome and reason, the arm stopped.
+
+    Joint data that cannot be trusted (``validate_state`` against ``q_min`` / ``q_max`` rad, on a live
+    link) is an emergency stop with a protective stop requested, as inside an episode; a latch set
+    during the move (the monitor's) is an emergency stop too; anything else (a latch set before, the
+    link, a protective stop, the controller program gone, the timeout) is ``aborted``.
+
+    Raises:
+        whatever the backend raises (``RobotConnectionError``, ur_rtde's RuntimeError) and
+        KeyboardInterrupt: the caller stops the robot.
+    """
+    halted_before = robot.halted is not None
+    moved = robot.move_j(np.asarray(start, dtype=np.float64), speed, acceleration, timeout)
+    if moved:
+        return None
+    s = robot.state()  # after the stop
+    bad = validate_state(s, q_min, q_max) if s.link_error is None else None
+    if bad is not None:
+        robot.halt(bad, protective=True)
+        return Outcome.EMERGENCY_STOP, f"{NOT_AT_START}: {bad}"
+    stopped = robot.halted is not None and not halted_before
+    return (Outcome.EMERGENCY_STOP if stopped else Outcome.ABORTED), f"{NOT_AT_START}: {moved.reason}"
+
+
+class _Episode:
+    """One ``run_episode``. ``run``: the monitor, the move to the start, then each controller cycle
+    ``_fault`` (the reading -> an outcome), ``_step`` (a policy step when due: ``_decide``, the record,
+    the end) and ``_send`` (the held command); ``_finish`` on every exit path."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        policy: Policy,
+        target: Sequence[float],
+        settings: EpisodeSettings,
+        monitor: SafetyMonitor | None,
+        safety_filter: SafetyFilter | str | None,
+        thresholds: EmergencyThresholds | None,
+    ) -> None:
+        cfg = self.cfg = settings.validate()
+        self.robot, self.policy, self.monitor = robot, policy, monitor
+        self.goal = np.asarray(target, dtype=np.float64).reshape(3)
+        self.th = thresholds or EmergencyThresholds.default()
+        self.kin = load_kinematics(robot.model, dtype=torch.float64)
+        self.q_min, self.q_max = self.kin.q_min.numpy(), self.kin.q_max.numpy()
+        self.accel = (
+            self.kin.model.motion.acceleration if cfg.acceleration is None else float(cfg.acceleration)
         )
-        command = safe.reshape(6).numpy()
+        self.self_filtered = _check_policy(policy)
+        if safety_filter == "default":
+            self.filt = None if self.self_filtered else SafetyFilter.default(robot.model, dt=cfg.dt)
+        else:
+            self.filt = safety_filter
+        if self.filt is not None:
+            self.filt.reset()
+        if hasattr(policy, "reset"):
+            policy.reset()
+        if hasattr(policy, "set_acceleration"):
+            policy.set_acceleration(self.accel)
+        self.judge = _CycleJudge(self.kin, self.th)
+        self.goal_t = torch.as_tensor(self.goal, dtype=torch.float32).reshape(1, 3)
+        self.result = EpisodeResult(
+            Outcome.ABORTED, None, self.goal.tolist(), float(cfg.dt), float(robot.period), 0.0
+        )
+        self.command = np.zeros(6)  # held until the next policy step
+        self.q_servo: np.ndarray | None = None
+        self.next_step: float | None = None
+        self.started_monitor, self.first_event, self.t0 = False, 0, time.monotonic()
+
+    def run(self) -> EpisodeResult:
+        self._open_monitor()
+        self.t0 = time.monotonic()
+        interrupted = False
+        try:
+            self._run()
+        except KeyboardInterrupt:
+            interrupted = True
+            self._end(Outcome.ABORTED, "interrupted by the operator (Ctrl-C)")
+        except RobotConnectionError as err:
+            self._end(Outcome.ABORTED, str(err))
+        finally:
+            self._finish()
+        if interrupted:
+            raise EpisodeInterrupted(self.result)
+        return self.result
+
+    def _open_monitor(self) -> None:
+        m = self.monitor
+        self.started_monitor = m is not None and not m.running
+        if m is not None:
+            m.target, m.status = self.goal, "running"
+            self.first_event = len(m.events_log)
+            if self.started_monitor:
+                m.start()
+
+    def _end(
+        self, outcome: Outcome, reason: str | None, halt: bool = False, protective: bool = False
+    ) -> None:
+        self.result.outcome, self.result.reason, self.result.ended_at = outcome, reason, time.monotonic()
+        if halt:
+            self.robot.halt(reason or outcome.value, protective=protective)
+
+    def _run(self) -> None:
+        robot, cfg = self.robot, self.cfg
+        if robot.halted is not None:
+            self._end(
+                Outcome.EMERGENCY_STOP, f"robot halted before the episode: {robot.halted} (robot.release())"
+            )
+            return
+        if cfg.start is not None:
+            failed = move_to_start(
+                robot, cfg.start, self.q_min, self.q_max, cfg.move_speed, cfg.move_acceleration
+            )
+            if failed is not None:
+                self._end(*failed)
+                return
+        self.t0 = time.monotonic()
+        with torch.no_grad():
+            while not self._cycle():
+                pass
+
+    def _cycle(self) -> bool:
+        """One controller cycle; True when the episode has ended."""
+        robot = self.robot
+        cycle = robot.init_period()
+        s = robot.state()
+        fault = self._fault(s)
+        if fault is not None:
+            self._end(*fault)
+            return True
+        executed_stop = self.judge.see(s.q, s.qd)
+        if executed_stop is not None:
+            self._end(Outcome.EMERGENCY_STOP, executed_stop, halt=True)
+        due = executed_stop is not None or self.next_step is None
+        if (due or s.timestamp >= self.next_step - 0.5 * robot.period) and self._step(s, executed_stop):
+            return True
+        self._send(s)
+        robot.wait_period(cycle)
+        return False
+
+    def _fault(self, s: RobotState) -> tuple[Outcome, str, bool, bool] | None:
+        """(outcome, reason, halt, protective) for a reading the episode cannot go on from, or None."""
+        if s.link_error is not None:
+            return Outcome.ABORTED, s.link_error, True, False
+        if self.robot.halted is not None:
+            return Outcome.EMERGENCY_STOP, self.robot.halted, False, False
+        bad = validate_state(s, self.q_min, self.q_max)
+        if bad is not None:
+            return Outcome.EMERGENCY_STOP, bad, True, True
+        if s.protective_stop:
+            return Outcome.PROTECTIVE_STOP, PROTECTIVE_STOP_REASON, True, False
+        if not s.program_running:
+            return Outcome.ABORTED, "the controller program that takes commands stopped", True, False
+        return None
+
+    def _step(self, s: RobotState, executed_stop: str | None) -> bool:
+        """A policy step on reading ``s`` (none after a stop, the target or the time limit) and its
+        record; True when the episode has ended."""
+        cfg = self.cfg
+        self.next_step = (s.timestamp if self.next_step is None else self.next_step) + cfg.dt
+        distance = float(np.linalg.norm(s.tcp_pose[:3] - self.goal))
+        m = self.kin.metrics(torch.from_numpy(s.q))
+        r = emergency_response(m.manipulability, m.condition_number, torch.from_numpy(s.qd), self.th)
+        reached = distance <= cfg.tolerance and executed_stop is None
+        late = time.monotonic() - self.t0 > cfg.timeout_s
+        held = self.command  # in effect until this step's command acts (the latency)
+        raw, self.command, stop = np.zeros(6), np.zeros(6), None
+        cycle = self.judge.take()
+        if not reached and not late and executed_stop is None:
+            raw, self.command, stop = self._decide(s.q, s.qd, held)
+            if stop is not None:
+                self._end(Outcome.EMERGENCY_STOP, stop, halt=True)
+        self.result.steps.append(self._record(s, distance, raw, m, Response(int(r.response)).name, cycle))
+        if self.result.reason is not None:
+            return True
+        if reached:
+            self._end(Outcome.SUCCESS, None)
+            return True
+        if late:
+            self._end(
+                Outcome.TIMEOUT, f"target not reached within {cfg.timeout_s} s (distance {distance:.3f} m)"
+            )
+            return True
+        return False
+
+    def _record(
+        self,
+        s: RobotState,
+        distance: float,
+        raw: np.ndarray,
+        m: Any,
+        response: str,
+        cycle: tuple[float, float],
+    ) -> StepRecord:
+        mu, kappa, smin = (float(x) for x in m)
+        return StepRecord(
+            t=time.monotonic() - self.t0,
+            controller_time=s.timestamp,
+            q=s.q.tolist(),
+            qd=s.qd.tolist(),
+            tcp=s.tcp_pose.tolist(),
+            distance=distance,
+            policy_command=raw.tolist(),
+            command=self.command.tolist(),
+            speed_scale=float(getattr(self.robot, "speed_scale", 1.0)),
+            mu=mu,
+            kappa=kappa,
+            sigma_min=smin,
+            response=response,
+            cycle_mu_min=cycle[0],
+            cycle_limit_gap=cycle[1],
+        )
+
+    def _decide(
+        self, q: np.ndarray, qd: np.ndarray, previous: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, str | None]:
+        """One policy step: (policy command, command to hold, emergency-stop reason or None), (6,) rad/s."""
+        args = (
+            torch.as_tensor(q, dtype=torch.float32).reshape(1, 6),
+            torch.as_tensor(qd, dtype=torch.float32).reshape(1, 6),
+            self.goal_t,
+        )
+        zero = np.zeros(6)
+        if self.self_filtered:  # an exported policy: its own filter and latch
+            info = self.policy.forward_with_info(*args)
+            raw, command = _as_command(info["qd_policy"]), _as_command(info["qd_cmd"])
+            if bool(torch.as_tensor(info["emergency_stop"]).any()):
+                return (
+                    raw,
+                    zero,
+                    "the policy's safety filter: Algorithm 5 emergency stop (latched until reset)",
+                )
+        else:
+            out = self.policy(*args)
+            if hasattr(
+                out, "qd_cmd"
+            ):  # an evaluation controller's StepCommand: filtered already, its own latch
+                raw = _as_command(getattr(out, "qd_policy", out.qd_cmd))
+                command = _as_command(out.qd_cmd)
+                if bool(torch.as_tensor(getattr(out, "emergency_stop", False)).any()):
+                    return raw, zero, "the controller's safety filter stopped the arm"
+            else:
+                raw = command = _as_command(out)
+        for name, v in (("policy", raw), ("filtered", command)):
+            if v.shape != (6,) or not np.all(np.isfinite(v)):
+                recorded = raw if raw.shape == (6,) else zero
+                return recorded, zero, f"{name} command is non-finite or malformed: {v.tolist()}"
+        if self.filt is None:
+            return raw, command, None
+        t = lambda x: torch.from_numpy(np.asarray(x, dtype=np.float64)).reshape(1, 6)  # noqa: E731
+        accel = torch.tensor([self.accel], dtype=torch.float64)
+        safe, info = self.filt(t(q), t(qd), t(command), None, accel, t(previous))
         if bool(info["emergency_stop"].reshape(-1)[0]):
             return raw, zero, "safety filter: Algorithm 5 emergency stop on the measured state"
-    return raw, command, None
+        return raw, safe.reshape(6).numpy(), None
+
+    def _send(self, s: RobotState) -> None:
+        """The held command for this cycle: speedJ, or servoJ to its integral."""
+        robot, cfg = self.robot, self.cfg
+        if cfg.mode == "speed":
+            robot.speed_j(self.command, self.accel, robot.period)
+        else:
+            scale = float(getattr(robot, "speed_scale", 1.0))  # the monitor's, as speed_j applies it
+            self.q_servo = (
+                s.q if self.q_servo is None else self.q_servo
+            ) + self.command * scale * robot.period
+            robot.servo_j(self.q_servo, robot.period, cfg.servo_lookahead, cfg.servo_gain)
+
+    def _finish(self) -> None:
+        """Every exit path: stop the robot, the final reading, the monitor's status and events."""
+        result, monitor = self.result, self.monitor
+        self.robot.stop()
+        result.duration_s = time.monotonic() - self.t0
+        self._read_final()
+        if result.final_tcp is None and result.steps:
+            result.final_tcp, result.final_distance = result.steps[-1].tcp, result.steps[-1].distance
+        if monitor is not None:
+            monitor.status = f"{result.outcome.value}" + (f": {result.reason}" if result.reason else "")
+            if self.started_monitor:
+                monitor.stop()
+            result.monitor_events = monitor.events_since(self.first_event)
+
+    def _read_final(self) -> None:
+        """The reading after the stop into ``final_tcp`` / ``final_distance`` (a live link and a finite
+        TCP) and ``final_q`` / ``final_qd`` (trusted joint data)."""
+        result = self.result
+        try:
+            s = self.robot.state()
+        except RuntimeError as err:
+            # ur_rtde (and RobotError) raise RuntimeError on a dead link; the outcome already says why the
+            # episode ended, and the robot was stopped just before: keep the last step's TCP instead
+            log.warning("could not read the robot after the episode's stop: %s", err)
+            return
+        if s.link_error is None and np.shape(s.tcp_pose) == (6,) and np.all(np.isfinite(s.tcp_pose)):
+            result.final_tcp = s.tcp_pose.tolist()
+            result.final_distance = float(np.linalg.norm(s.tcp_pose[:3] - self.goal))
+            if validate_state(s, self.q_min, self.q_max) is None:
+                result.final_q, result.final_qd = s.q.tolist(), s.qd.tolist()
 
 
 def run_episode(
@@ -254,19 +559,16 @@ def run_episode(
         robot: a connected backend.
         policy: ``qd_cmd = policy(q, qd, target)`` (see the module docstring).
         target: (3,) m in the Base frame.
-        dt: the policy's control period, s (the command is held for it).
-        tolerance: success radius, m.
-        timeout_s: wall-clock limit, s.
+        dt, tolerance, timeout_s, acceleration, mode, servo_lookahead, servo_gain, start, move_speed,
+            move_acceleration: ``EpisodeSettings`` (the policy period s, success radius m, wall-clock
+            limit s, speedJ acceleration rad/s^2 or None for the robot's ``motion.acceleration``,
+            "speed" or "servo", servoJ's settings, the (6,) rad to moveJ to first, outside the
+            episode's time, or None to start where the arm is, and that move's rad/s and rad/s^2).
         monitor: a ``SafetyMonitor`` on the same robot; started here (and stopped at the end) unless
             already running. None runs without one (the filter and the runner's own checks remain).
         safety_filter: "default" for ``SafetyFilter.default(robot.model, dt)`` (none for a policy that
             filters itself), a filter, or None.
-        acceleration: speedJ acceleration, rad/s^2 (the filters assume it); None: the robot's
-            ``motion.acceleration`` (conf/robot).
-        mode: "speed" (speedJ the held velocity each cycle) or "servo" (servoJ to the integrated target).
         thresholds: Algorithm 5's numbers for the per-step records; None loads the default config.
-        start: (6,) rad; the arm first moves there (moveJ at ``move_speed`` rad/s, ``move_acceleration``
-            rad/s^2), outside the episode's time. None starts where the arm is.
 
     Returns:
         ``EpisodeResult``. Raises ``EpisodeInterrupted`` on Ctrl-C (after stopping the robot); other
@@ -275,165 +577,16 @@ def run_episode(
     Raises:
         ValueError: bad settings, or a filtered policy whose stops cannot be seen (before any motion).
     """
-    if mode not in ("speed", "servo"):
-        raise ValueError(f"mode must be 'speed' or 'servo', got {mode!r}")
-    if not dt > 0.0:
-        raise ValueError(f"dt must be > 0 s, got {dt}")
-    goal = np.asarray(target, dtype=np.float64).reshape(3)
-    th = thresholds or EmergencyThresholds.default()
-    kin = load_kinematics(robot.model, dtype=torch.float64)
-    q_min, q_max = kin.q_min.numpy(), kin.q_max.numpy()
-    accel = kin.model.motion.acceleration if acceleration is None else float(acceleration)
-    self_filtered = _check_policy(policy)
-    if safety_filter == "default":
-        filt = None if self_filtered else SafetyFilter.default(robot.model, dt=dt)
-    else:
-        filt = safety_filter
-    if filt is not None:
-        filt.reset()
-    if hasattr(policy, "reset"):
-        policy.reset()
-    if hasattr(policy, "set_acceleration"):
-        policy.set_acceleration(accel)
-    judge = _CycleJudge(kin, th)
-    goal_t = torch.as_tensor(goal, dtype=torch.float32).reshape(1, 3)
-    result = EpisodeResult(Outcome.ABORTED, None, goal.tolist(), float(dt), float(robot.period), 0.0)
-    started_monitor = monitor is not None and not monitor.running
-    first_event = 0
-    if monitor is not None:
-        monitor.target, monitor.status = goal, "running"
-        first_event = len(monitor.events_log)
-        if started_monitor:
-            monitor.start()
-    t0 = time.monotonic()
-    command = np.zeros(6)
-    q_servo: np.ndarray | None = None
-    next_step: float | None = None
-
-    def end(outcome: Outcome, reason: str | None, halt: bool = False, protective: bool = False) -> None:
-        result.outcome, result.reason, result.ended_at = outcome, reason, time.monotonic()
-        if halt:
-            robot.halt(reason or outcome.value, protective=protective)
-
-    interrupted = False
-    try:
-        if robot.halted is not None:
-            end(Outcome.EMERGENCY_STOP, f"robot halted before the episode: {robot.halted} (robot.release())")
-            return result
-        if start is not None and not robot.move_j(
-            np.asarray(start, dtype=np.float64), move_speed, move_acceleration
-        ):
-            s = robot.state()
-            why = robot.halted or s.link_error or ("protective stop" if s.protective_stop else "timeout")
-            kind = Outcome.ABORTED if robot.halted is None else Outcome.EMERGENCY_STOP
-            end(kind, f"could not move to the start configuration: {why}")
-            return result
-        t0 = time.monotonic()
-        with torch.no_grad():
-            while True:
-                cycle = robot.init_period()
-                s = robot.state()
-                if s.link_error is not None:
-                    end(Outcome.ABORTED, s.link_error, halt=True)
-                    break
-                if robot.halted is not None:
-                    end(Outcome.EMERGENCY_STOP, robot.halted)
-                    break
-                bad = validate_state(s, q_min, q_max)
-                if bad is not None:
-                    end(Outcome.EMERGENCY_STOP, bad, halt=True, protective=True)
-                    break
-                if s.protective_stop:
-                    end(Outcome.EMERGENCY_STOP, PROTECTIVE_STOP_REASON, halt=True)
-                    break
-                if not s.program_running:
-                    end(Outcome.ABORTED, "the controller program that takes commands stopped", halt=True)
-                    break
-                executed_stop = judge.see(s.q, s.qd)
-                if executed_stop is not None:
-                    end(Outcome.EMERGENCY_STOP, executed_stop, halt=True)
-                if (
-                    executed_stop is not None
-                    or next_step is None
-                    or s.timestamp >= next_step - 0.5 * robot.period
-                ):
-                    next_step = (s.timestamp if next_step is None else next_step) + dt
-                    distance = float(np.linalg.norm(s.tcp_pose[:3] - goal))
-                    m = kin.metrics(torch.from_numpy(s.q))
-                    mu, kappa, smin = (float(x) for x in m)
-                    r = emergency_response(m.manipulability, m.condition_number, torch.from_numpy(s.qd), th)
-                    reached = distance <= tolerance and executed_stop is None
-                    late = time.monotonic() - t0 > timeout_s
-                    held = command  # in effect until this step's command acts (the latency)
-                    raw, command, stop = np.zeros(6), np.zeros(6), None
-                    cycle_mu, cycle_gap = judge.take()
-                    if not reached and not late and executed_stop is None:
-                        raw, command, stop = _decide(
-                            policy, self_filtered, filt, s.q, s.qd, goal_t, held, accel
-                        )
-                        if stop is not None:
-                            end(Outcome.EMERGENCY_STOP, stop, halt=True)
-                    result.steps.append(
-                        StepRecord(
-                            t=time.monotonic() - t0,
-                            controller_time=s.timestamp,
-                            q=s.q.tolist(),
-                            qd=s.qd.tolist(),
-                            tcp=s.tcp_pose.tolist(),
-                            distance=distance,
-                            policy_command=raw.tolist(),
-                            command=command.tolist(),
-                            speed_scale=float(getattr(robot, "speed_scale", 1.0)),
-                            mu=mu,
-                            kappa=kappa,
-                            sigma_min=smin,
-                            response=Response(int(r.response)).name,
-                            cycle_mu_min=cycle_mu,
-                            cycle_limit_gap=cycle_gap,
-                        )
-                    )
-                    if result.reason is not None:
-                        break
-                    if reached:
-                        end(Outcome.REACHED, None)
-                        break
-                    if late:
-                        end(
-                            Outcome.TIMEOUT,
-                            f"target not reached within {timeout_s} s (distance {distance:.3f} m)",
-                        )
-                        break
-                if mode == "speed":
-                    robot.speed_j(command, accel, robot.period)
-                else:
-                    scale = float(getattr(robot, "speed_scale", 1.0))  # the monitor's, as speed_j applies it
-                    q_servo = (s.q if q_servo is None else q_servo) + command * scale * robot.period
-                    robot.servo_j(q_servo, robot.period, servo_lookahead, servo_gain)
-                robot.wait_period(cycle)
-    except KeyboardInterrupt:
-        interrupted = True
-        end(Outcome.ABORTED, "interrupted by the operator (Ctrl-C)")
-    except RobotConnectionError as err:
-        end(Outcome.ABORTED, str(err))
-    finally:
-        robot.stop()
-        result.duration_s = time.monotonic() - t0
-        try:
-            s = robot.state()
-            if s.link_error is None and np.all(np.isfinite(s.tcp_pose)):
-                result.final_tcp = s.tcp_pose.tolist()
-                result.final_distance = float(np.linalg.norm(s.tcp_pose[:3] - goal))
-                if validate_state(s, q_min, q_max) is None:
-                    result.final_q, result.final_qd = s.q.tolist(), s.qd.tolist()
-        except Exception:  # a dead link may fail to read; the outcome already says so
-            pass
-        if result.final_tcp is None and result.steps:
-            result.final_tcp, result.final_distance = result.steps[-1].tcp, result.steps[-1].distance
-        if monitor is not None:
-            monitor.status = f"{result.outcome.value}" + (f": {result.reason}" if result.reason else "")
-            if started_monitor:
-                monitor.stop()
-            result.monitor_events = monitor.events_since(first_event)
-    if interrupted:
-        raise EpisodeInterrupted(result)
-    return result
+    settings = EpisodeSettings(
+        dt,
+        tolerance,
+        timeout_s,
+        acceleration,
+        mode,
+        servo_lookahead,
+        servo_gain,
+        start,
+        move_speed,
+        move_acceleration,
+    )
+    return _Episode(robot, policy, target, settings, monitor, safety_filter, thresholds).run()

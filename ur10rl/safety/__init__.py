@@ -14,13 +14,11 @@ TorchScript-scriptable. Design and the monotonicity analysis: docs/safety.md.
 
 from __future__ import annotations
 
-from ur10rl.safety import shaping
 from ur10rl.safety.config import SafetyConfig, load_safety_config
 from ur10rl.safety.emergency import EmergencyResult, EmergencyThresholds, Response, emergency_response
 from ur10rl.safety.filter import SafetyFilter
 from ur10rl.safety.fuzzy import FuzzyOutput, FuzzySafety
 from ur10rl.safety.rules import CLASSES, RuleBase, RuleBaseError
-from ur10rl.safety.shaping import joint_vel_l2, singularity_fuzzy_penalty
 
 __all__ = [
     "CLASSES",
@@ -34,8 +32,5 @@ __all__ = [
     "SafetyConfig",
     "SafetyFilter",
     "emergency_response",
-    "joint_vel_l2",
     "load_safety_config",
-    "shaping",
-    "singularity_fuzzy_penalty",
 ]

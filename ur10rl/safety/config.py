@@ -35,7 +35,9 @@ class EmergencyConfig:
     """Algorithm 5's thresholds (strict inequalities), scales and monitoring rates.
 
     Units: manipulability as |det J| of the unscaled Jacobian, condition number dimensionless,
-    ``qd_stop`` rad/s (on max |qd|), rates Hz.
+    ``qd_stop`` rad/s (on max |qd|), rates Hz. The one list of these names: scripted code takes them
+    as ``ur10rl.safety.emergency.EmergencyThresholds``, a NamedTuple built from these fields (floats
+    only), ``EmergencyThresholds.from_config(cfg)``.
     """
 
     mu_stop: float

@@ -9,17 +9,22 @@
 
 Inequalities are strict, as written. A non-finite input is an EMERGENCY_STOP (a NaN compares false
 everywhere, so Algorithm 5 read literally would call it NORMAL). The thresholds come from
-``conf/safety/default.yaml``; ``EmergencyThresholds`` carries them into scripted code.
+``conf/safety/default.yaml``; ``EmergencyThresholds`` carries them into scripted code. Their names
+are defined once, by ``EmergencyConfig`` (the schema of that file's ``emergency`` section):
+``EmergencyThresholds`` is a NamedTuple of the same fields, as floats, built from it.
 
 No ``from __future__ import annotations`` here: TorchScript cannot resolve the NamedTuple types from
 postponed (string) annotations.
 """
 
+from dataclasses import fields
 from enum import IntEnum
-from typing import NamedTuple
+from typing import NamedTuple, get_type_hints
 
 import torch
 from torch import Tensor
+
+from ur10rl.safety.config import EmergencyConfig, as_config, load_safety_config
 
 __all__ = ["EmergencyResult", "EmergencyThresholds", "Response", "emergency_response"]
 
@@ -33,37 +38,35 @@ class Response(IntEnum):
     EMERGENCY_STOP = 3
 
 
-class EmergencyThresholds(NamedTuple):
-    """Algorithm 5's numbers (``safety.emergency`` in ``conf/safety/default.yaml``); qd_stop in rad/s."""
+def _threshold_fields() -> list[tuple[str, type]]:
+    """``EmergencyConfig``'s fields, in order: TorchScript reads each NamedTuple field's type."""
+    hints = get_type_hints(EmergencyConfig)
+    out = [(f.name, hints[f.name]) for f in fields(EmergencyConfig)]
+    odd = [name for name, kind in out if kind is not float]
+    if odd:
+        raise TypeError(f"EmergencyConfig fields {odd} are not float: EmergencyThresholds holds floats")
+    return out
 
-    mu_stop: float
-    kappa_stop: float
-    mu_critical: float
-    kappa_critical: float
-    qd_stop: float
-    mu_warning: float
-    kappa_warning: float
-    scale_critical: float
-    scale_warning: float
-    rate_normal_hz: float
-    rate_warning_hz: float
-    rate_critical_hz: float
-    rate_stop_hz: float
 
-    @staticmethod
-    def from_config(cfg) -> "EmergencyThresholds":
-        """From an ``EmergencyConfig``, a mapping or an OmegaConf node."""
-        from ur10rl.safety.config import EmergencyConfig, as_config
+# A NamedTuple, not the dataclass, because scripted code (emergency_response, SafetyFilter) takes it.
+EmergencyThresholds = NamedTuple("EmergencyThresholds", _threshold_fields())
+EmergencyThresholds.__doc__ = """Algorithm 5's numbers for scripted code: ``EmergencyConfig``'s fields
+(``safety.emergency`` in ``conf/safety/default.yaml``) as floats; qd_stop in rad/s."""
 
-        c = as_config(cfg, EmergencyConfig)
-        return EmergencyThresholds(**{name: float(getattr(c, name)) for name in EmergencyThresholds._fields})
 
-    @staticmethod
-    def default() -> "EmergencyThresholds":
-        """The numbers of ``conf/safety/default.yaml``."""
-        from ur10rl.safety.config import load_safety_config
+def _from_config(cfg) -> EmergencyThresholds:
+    """From an ``EmergencyConfig``, a mapping or an OmegaConf node (validated)."""
+    c = as_config(cfg, EmergencyConfig)
+    return EmergencyThresholds(*(float(getattr(c, name)) for name in EmergencyThresholds._fields))
 
-        return EmergencyThresholds.from_config(load_safety_config().emergency)
+
+def _default() -> EmergencyThresholds:
+    """The numbers of ``conf/safety/default.yaml``."""
+    return _from_config(load_safety_config().emergency)
+
+
+EmergencyThresholds.from_config = staticmethod(_from_config)
+EmergencyThresholds.default = staticmethod(_default)
 
 
 class EmergencyResult(NamedTuple):

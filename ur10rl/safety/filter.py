@@ -4,7 +4,7 @@
 qd (*B, 6) rad/s, and a commanded joint velocity (*B, 6) rad/s to the velocity the robot may be sent,
 for one policy period ``dt``, in named steps:
 
-1. ``_sanitize``: NaN or inf anywhere in a row of q, qd or qd_cmd: emergency stop (latched).
+1. ``_prepare`` / ``_sanitize``: NaN or inf anywhere in a row of q, qd or qd_cmd: emergency stop (latched).
 2. ``_current_state``: Algorithm 5 on the measured (q, qd): its EMERGENCY_STOP (mu < mu_stop,
    kappa > kappa_stop, or the critical band faster than qd_stop) stops and latches, as the paper's
    Algorithm 5 says; there is no recovery path.
@@ -17,24 +17,25 @@ for one policy period ``dt``, in named steps:
 5. ``_algorithm5``: Algorithm 5 on the state the arm is predicted to reach at the end of the period
    (the acceleration model below): its scale (1, 0.5, 0.1); with the speed governor (ours) a command
    that would land in the critical band faster than ``qd_stop`` is first slowed to just under it.
-6. ``_class_scale`` (optional): the fuzzy class of that predicted state scales the command.
-7. ``_check`` / ``_ladder``: the braking-aware check. The arm follows a speedJ command at a bounded
-   acceleration (``ur10rl.motion``): it keeps its measured velocity for ``latency`` cycles, ramps toward
-   the command for the period, and can then do no better than brake (speedJ(0, a)) along a straight
-   line. A command passes only if that whole predicted motion stays (a) inside the joint limits with
-   ``limit_margin`` (checked at every cycle and at the stopping position), (b) at mu >=
-   ``mu_margin`` x mu_stop everywhere and, wherever the arm would be faster than ``speed_margin`` x
-   qd_stop, out of the critical band (mu >= ``critical_margin`` x mu_critical, kappa <= kappa_critical /
-   ``critical_margin``), (c) in the current singularity-free cell (no sign change of sin q3, sin q5 or
-   the shoulder factor: det J never crosses 0), and (d) at least ``clearance`` m from self-collision
-   and the mounting surface (capsule model, at four states of each motion, for the (row, pair)
-   combinations whose separation could fall that far within the motion). A sample
-   that starts worse than a margin need only not get worse (an arm near a limit may leave it).
-   Failing that, the largest of the ``scales`` x command that passes; failing all, 0: braking, the
-   motion the previous period's check verified.
+6. ``_fuzzy_class`` (optional): the fuzzy class of that predicted state scales the command.
+7. ``_braking`` (``_check``, ``_ladder``): the braking-aware check. The arm follows a speedJ command
+   at a bounded acceleration (``ur10rl.motion``): it keeps its measured velocity for ``latency``
+   cycles, ramps toward the command for the period, and can then do no better than brake
+   (speedJ(0, a)) along a straight line. A command passes only if that whole predicted motion stays
+   (a) inside the joint limits with ``limit_margin`` (checked at every cycle and at the stopping
+   position), (b) at mu >= ``mu_margin`` x mu_stop everywhere and, wherever the arm would be faster
+   than ``speed_margin`` x qd_stop, out of the critical band (mu >= ``critical_margin`` x mu_critical,
+   kappa <= kappa_critical / ``critical_margin``), (c) in the current singularity-free cell (no sign
+   change of sin q3, sin q5 or the shoulder factor: det J never crosses 0), and (d) at least
+   ``clearance`` m from self-collision and the mounting surface (``_capsule_contact``: capsule model,
+   at four states of each motion, for the (row, pair) combinations whose separation could fall that
+   far within the motion). A sample that starts worse than a margin need only not get worse (an arm
+   near a limit may leave it). Failing that, the largest of the ``scales`` x command that passes;
+   failing all, 0: braking, the motion the previous period's check verified.
 
-A final clamp to ``qd_max`` removes rounding. The output is never NaN and never exceeds ``qd_max``.
-Only step 2 stops; steps 3 to 7 shape the command (a predicted violation is avoided, not stopped for).
+A final clamp to ``qd_max`` (``_output``) removes rounding. The output is never NaN and never exceeds
+``qd_max``. Only step 2 stops; steps 3 to 7 shape the command (a predicted violation is avoided, not
+stopped for).
 
 Timing: ``timing.cycles`` controller cycles of ``timing.cycle_s`` s per period (``CommandFollowing``:
 ``simulated`` in an env, ``deployed`` in front of a robot), ``latency`` cycles, and the speedJ
@@ -57,7 +58,7 @@ from torch import Tensor, nn
 from ur10rl.kinematics import Kinematics, load_kinematics
 from ur10rl.kinematics.tracing import tracing
 from ur10rl.motion import PeriodTiming, braking_distance, speedj_at, speedj_follow
-from ur10rl.safety.emergency import EmergencyThresholds, Response, emergency_response
+from ur10rl.safety.emergency import EmergencyResult, EmergencyThresholds, Response, emergency_response
 from ur10rl.safety.fuzzy import FuzzySafety
 from ur10rl.safety.rules import CLASSES
 
@@ -98,6 +99,32 @@ def _motion_repeat(m: _Motion, c: int) -> _Motion:
         m.q.repeat(c, 1), m.qd.repeat(c, 1), m.start.repeat(c, 1), m.qd_start.repeat(c, 1),
         m.accel.repeat(c, 1), m.clear.repeat(c, 1),
     )  # fmt: skip
+
+
+class _Inputs(NamedTuple):
+    """A call's rows after step 1: q, qd, cmd (N, 6) (non-finite rows zeroed), the latch before the
+    call and the finite rows (N,) bool, the per-joint acceleration bound (N, 6) and the command in
+    effect (N, 6)."""
+
+    q: Tensor
+    qd: Tensor
+    cmd: Tensor
+    latched: Tensor
+    finite: Tensor
+    accel: Tensor
+    prev: Tensor
+
+
+class _Box(NamedTuple):
+    """After steps 2-4: the command (N, 6), why it changed (N,) bool each (over the speed limits, a
+    joint held by the position box, the barrier active) and the state after the latency (N, 6)."""
+
+    qd: Tensor
+    velocity_limited: Tensor
+    held: Tensor
+    barrier_active: Tensor
+    start: Tensor
+    qd_start: Tensor
 
 
 class _Checked(NamedTuple):
@@ -210,7 +237,14 @@ class SafetyFilter(nn.Module):
         if len(class_scales) != len(CLASSES) or any(not 0.0 <= s <= 1.0 for s in class_scales):
             raise ValueError(f"class_scale needs {len(CLASSES)} values in [0, 1], got {class_scales}")
         self.a2a3 = float(kinematics.model.a[1] * kinematics.model.a[2])
-        for name in ("q_min", "q_max", "qd_max", "qdd_max"):  # float64; cast to the input's dtype per call
+        self._register_buffers(kinematics, class_scales, brake_samples)
+
+    def _register_buffers(
+        self, kinematics: Kinematics, class_scales: list[float], brake_samples: int
+    ) -> None:
+        """The limits (float64; cast to the input's dtype per call), the class scales, the braking
+        samples' shares of distance and speed, and the (empty) latch."""
+        for name in ("q_min", "q_max", "qd_max", "qdd_max"):
             self.register_buffer(name, getattr(kinematics, name).detach().to(torch.float64).cpu())
         self.register_buffer("class_scale", torch.tensor(class_scales, dtype=torch.float64))
         tau = (torch.arange(brake_samples, dtype=torch.float64) + 1.0) / (brake_samples + 1.0)
@@ -422,7 +456,7 @@ class SafetyFilter(nn.Module):
         earlier): limits, cells, mu and the capsules are checked on both motions, kappa on the late one.
         """
         q, qd, start, qd_start = motion.q, motion.qd, motion.start, motion.qd_start
-        accel, clear = motion.accel, motion.clear
+        accel = motion.accel
         m, th = self.margins, self.thresholds
         late, late_speed = self._path(start, qd_start, cmd, accel)  # (N, P, 6)
         if self.latency > 0:
@@ -455,28 +489,35 @@ class SafetyFilter(nn.Module):
         mu1, kappa1, kappa_b = self._kappa(late[:, k1:], need_late[:, 1:])
         bad_kappa = need_late[:, 0] & (kappa1 > th.kappa_critical / m.critical_margin)
         singular = singular | bad_kappa | (kappa_b > th.kappa_critical / m.critical_margin).any(-1)
-        # (d) capsule clearance at four states of each motion, on the rows where a separation could come
-        # closer than the margin: none changes by more than separation_reach . travel
-        collision = torch.zeros_like(limit)
-        if self.collision is not None:
-            now_clear = clear.amin(-1)
-            need_clear = torch.minimum(torch.full_like(now_clear, m.clearance), now_clear)
-            travel = (paths - q.unsqueeze(1)).abs().amax(1)  # (N, 6) rad, the farthest each joint goes
-            bound = travel @ self.collision.separation_reach.to(q.dtype).t()  # (N, S) m
-            close = (clear - bound) < need_clear.unsqueeze(-1)  # (N, S): the separations that could
-            near = close.any(-1)
-            s_b = width - k1 - 2
-            at = [k1 // 2, k1, k1 + 1 + s_b // 2, width - 1]
-            probe = torch.cat([late[:, at], now[:, at]], 1) if self.latency > 0 else late[:, at]
-            if torch.jit.is_scripting() or not tracing():  # only those (row, separation) pairs
-                idx = near.nonzero().squeeze(-1)
-                if idx.numel() > 0:
-                    low = self.collision.least_separation(probe[idx], close[idx]) < need_clear[idx]
-                    collision = collision.index_copy(0, idx, low)
-            else:
-                collision = near & (self.collision.clearance(probe).amin(-1) < need_clear)
+        collision = self._capsule_contact(motion, paths, late, now, k1)
         ok = ~(limit | cell | singular | collision)
         return _Checked(ok, limit, singular, cell, collision), mu1, kappa1
+
+    def _capsule_contact(self, motion: _Motion, paths: Tensor, late: Tensor, now: Tensor, k1: int) -> Tensor:
+        """Step 7 (d): (N,) bool, some capsule separation falls below the clearance margin (or below
+        where it starts, if less) at four states of each motion (a third into the period, its end, half
+        way through braking, the stop). Computed only on the (row, separation) pairs that could come
+        that close: none changes by more than separation_reach . travel."""
+        collision = torch.zeros_like(paths[:, 0, 0], dtype=torch.bool)
+        if self.collision is None:
+            return collision
+        q, clear, width = motion.q, motion.clear, late.shape[1]
+        now_clear = clear.amin(-1)
+        need_clear = torch.minimum(torch.full_like(now_clear, self.margins.clearance), now_clear)
+        travel = (paths - q.unsqueeze(1)).abs().amax(1)  # (N, 6) rad, the farthest each joint goes
+        bound = travel @ self.collision.separation_reach.to(q.dtype).t()  # (N, S) m
+        close = (clear - bound) < need_clear.unsqueeze(-1)  # (N, S): the separations that could
+        near = close.any(-1)
+        s_b = width - k1 - 2
+        at = [k1 // 2, k1, k1 + 1 + s_b // 2, width - 1]
+        probe = torch.cat([late[:, at], now[:, at]], 1) if self.latency > 0 else late[:, at]
+        if torch.jit.is_scripting() or not tracing():  # only those (row, separation) pairs
+            idx = near.nonzero().squeeze(-1)
+            if idx.numel() > 0:
+                low = self.collision.least_separation(probe[idx], close[idx]) < need_clear[idx]
+                collision = collision.index_copy(0, idx, low)
+            return collision
+        return near & (self.collision.clearance(probe).amin(-1) < need_clear)
 
     def _recheck(self, motion: _Motion, cmd: Tensor, rows: Tensor, first: _Checked) -> _Checked:
         """``first`` with the rows where ``rows`` (N,) is True checked again for ``cmd``."""
@@ -556,6 +597,74 @@ class SafetyFilter(nn.Module):
             also ``fuzzy_class`` (int64), ``fuzzy_score`` and ``class_scale``.
         """
         batch = list(qd_cmd.shape[:-1])
+        x = self._prepare(q, qd, qd_cmd, latched, acceleration, qd_prev)
+        now = self._current_state(x.q, x.qd, current)
+        box = self._limits_and_barrier(x)
+        motion = _Motion(x.q, x.qd, box.start, box.qd_start, x.accel, self._clearance(x, separation))
+        # traced (torch.export) or a few rows (a robot's B = 1): every candidate in one check, which
+        # costs what one check costs there; many rows: the ladder, only on the rows that need it
+        traced = (not torch.jit.is_scripting() and tracing()) or x.cmd.shape[0] <= self.small_batch
+        verdict, mu_next, kappa_next = self._predict(motion, box.qd, traced)
+        qd_a, response = self._algorithm5(box.qd, mu_next, kappa_next)
+        alg5 = emergency_response(mu_next, kappa_next, qd_a, self.thresholds)
+        qd_a, fuzzy_info = self._fuzzy_class(qd_a, mu_next, kappa_next)
+        scale, verdict = self._braking(motion, box.qd, qd_a, verdict, traced)
+        stop = x.latched | (now == Response.EMERGENCY_STOP.value) | ~x.finite
+        out = self._output(qd_a * scale.unsqueeze(-1), stop, latched is None)
+        info = self._info(x, now, box, response, alg5, (mu_next, kappa_next), scale, verdict, stop)
+        for key, value in fuzzy_info.items():
+            info[key] = value
+        for key in list(info.keys()):
+            info[key] = info[key].reshape(batch)
+        out_shape = list(batch)
+        out_shape.append(6)
+        return out.reshape(out_shape), info
+
+    # ------------------------------------------------------- forward's steps, in the docstring's order
+    def _info(
+        self,
+        x: _Inputs,
+        now: Tensor,
+        box: _Box,
+        response: Tensor,
+        alg5: EmergencyResult,
+        predicted: tuple[Tensor, Tensor],
+        scale: Tensor,
+        verdict: _Checked,
+        stop: Tensor,
+    ) -> dict[str, Tensor]:
+        """The per-row flags and values ``forward`` returns (see its docstring), (N,) each."""
+        cut = scale < 1.0
+        return {
+            "emergency_stop": stop,
+            "nonfinite": ~x.finite,
+            "current_response": now,
+            "velocity_limited": box.velocity_limited,
+            "barrier_active": box.barrier_active,
+            "response": response,
+            "response_scale": alg5.scale.to(x.cmd.dtype),
+            "rate_hz": alg5.rate_hz.to(x.cmd.dtype),
+            "manipulability": predicted[0],
+            "condition_number": predicted[1],
+            "admissible_scale": scale,
+            "braking": scale <= 0.0,
+            "position_limited": box.held | (cut & verdict.limit),
+            "singularity_limited": cut & verdict.singular,
+            "cell_limited": cut & verdict.cell,
+            "collision_limited": cut & verdict.collision,
+        }
+
+    def _prepare(
+        self,
+        q: Tensor,
+        qd: Tensor,
+        qd_cmd: Tensor,
+        latched: Tensor | None,
+        acceleration: Tensor | None,
+        qd_prev: Tensor | None,
+    ) -> _Inputs:
+        """Step 1: rows (N, 6) in one dtype, the latch before this call, non-finite rows zeroed (the
+        pipeline never sees a NaN), the per-joint acceleration bound and the command in effect."""
         dtype = torch.promote_types(torch.promote_types(q.dtype, qd.dtype), qd_cmd.dtype)
         q, qd, cmd = q.reshape(-1, 6).to(dtype), qd.reshape(-1, 6).to(dtype), qd_cmd.reshape(-1, 6).to(dtype)
         n = cmd.shape[0]
@@ -568,87 +677,67 @@ class SafetyFilter(nn.Module):
         accel = torch.minimum(a, self.qdd_max.to(dtype).unsqueeze(0))  # (N, 6) per-joint bound
         prev = qd if qd_prev is None else qd_prev.reshape(-1, 6).to(dtype)
         prev = torch.where(finite.unsqueeze(-1) & (prev.abs() < float("inf")), prev, torch.zeros_like(prev))
+        return _Inputs(q, qd, cmd, was_latched, finite, accel, prev)
 
-        now = self._current_state(q, qd, current)
-        stop = (now == Response.EMERGENCY_STOP.value) | ~finite
-        qd_v, velocity_limited = self._speed_limits(cmd)
-        start, qd_start = self._latency(q, qd, prev, accel)
-        lo, hi, held = self._position_box(start, qd_v, accel)
+    def _limits_and_barrier(self, x: _Inputs) -> _Box:
+        """Steps 3-4: the joint speed limits, the state after the latency, the per-joint position box
+        and the singularity barrier."""
+        qd_v, velocity_limited = self._speed_limits(x.cmd)
+        start, qd_start = self._latency(x.q, x.qd, x.prev, x.accel)
+        lo, hi, held = self._position_box(start, qd_v, x.accel)
         qd_v = torch.minimum(torch.maximum(qd_v, lo), hi)
-        barrier_active = torch.zeros_like(finite)
+        barrier_active = torch.zeros_like(x.finite)
         if self.barrier:
-            qd_v, barrier_active = self._barrier(q, qd_v, lo, hi)
-        no = torch.zeros_like(finite)
-        verdict = _Checked(~no, no, no, no, no)
-        clear = torch.full_like(q[:, :1], float("inf"))
-        if self.use_braking and self.collision is not None:
-            if separation is not None:
-                clear = separation.reshape(n, -1).to(dtype)
-                clear = torch.where(finite.unsqueeze(-1), clear, torch.full_like(clear, float("inf")))
-            else:
-                clear = self.collision.separations(q)
-        # traced (torch.export) or a few rows (a robot's B = 1): every candidate in one check, which
-        # costs what one check costs there; many rows: the ladder, only on the rows that need it
-        traced = not torch.jit.is_scripting() and tracing()
-        traced = traced or n <= self.small_batch
-        motion = _Motion(q, qd, start, qd_start, accel, clear)
-        if self.use_braking and not traced:  # the check predicts the period's end for Algorithm 5 too
-            verdict, mu_next, kappa_next = self._check(motion, qd_v)
-        else:
-            q1, _ = speedj_at(start, qd_start, qd_v, accel, self.cycle_s, [self.cycles])
-            mu_next, kappa_next, _ = self.kinematics.metrics(q1[:, -1])
-        qd_a, response = self._algorithm5(qd_v, mu_next, kappa_next)
-        alg5 = emergency_response(mu_next, kappa_next, qd_a, self.thresholds)
-        fuzzy_info: dict[str, Tensor] = {}
-        if self.use_class_scale:
-            fz = self.fuzzy(mu_next, kappa_next, qd_a.abs().mean(-1), True, None)
-            class_scale = self.class_scale.to(dtype)[fz.label]
-            qd_a = qd_a * class_scale.unsqueeze(-1)
-            fuzzy_info = {
-                "fuzzy_class": fz.label,
-                "fuzzy_score": fz.score.to(dtype),
-                "class_scale": class_scale,
-            }
-        scale = torch.ones_like(cmd[:, 0])
-        qd_s = qd_a
-        if self.use_braking and traced:
-            scale, verdict = self._every_candidate(motion, qd_a)
-            qd_s = qd_a * scale.unsqueeze(-1)
-        elif self.use_braking:
-            changed = (qd_a != qd_v).any(-1)  # Algorithm 5 or the fuzzy class scaled it: check it again
-            verdict = self._recheck(motion, qd_a, changed, verdict)
-            scale = self._ladder(motion, qd_a, verdict)
-            qd_s = qd_a * scale.unsqueeze(-1)
+            qd_v, barrier_active = self._barrier(x.q, qd_v, lo, hi)
+        return _Box(qd_v, velocity_limited, held, barrier_active, start, qd_start)
 
-        vmax = self.qd_max.to(dtype)
-        now_latched = was_latched | stop
-        out = torch.minimum(torch.maximum(qd_s, -vmax), vmax)
-        out = torch.where(now_latched.unsqueeze(-1), torch.zeros_like(out), out)
-        if latched is None:
-            self.latched = now_latched
-        cut = scale < 1.0
-        info: dict[str, Tensor] = {
-            "emergency_stop": now_latched,
-            "nonfinite": ~finite,
-            "current_response": now,
-            "velocity_limited": velocity_limited,
-            "barrier_active": barrier_active,
-            "response": response,
-            "response_scale": alg5.scale.to(dtype),
-            "rate_hz": alg5.rate_hz.to(dtype),
-            "manipulability": mu_next,
-            "condition_number": kappa_next,
-            "admissible_scale": scale,
-            "braking": scale <= 0.0,
-            "position_limited": held | (cut & verdict.limit),
-            "singularity_limited": cut & verdict.singular,
-            "cell_limited": cut & verdict.cell,
-            "collision_limited": cut & verdict.collision,
-        }
-        for key, value in fuzzy_info.items():
-            info[key] = value
-        for key in list(info.keys()):
-            info[key] = info[key].reshape(batch)
-        out_shape = list(batch)
-        out_shape.append(6)
-        return out.reshape(out_shape), info
+    def _clearance(self, x: _Inputs, separation: Tensor | None) -> Tensor:
+        """The capsule separations of q (N, S) m for step 7 (d): the caller's, or computed; (N, 1) of
+        inf without a capsule model or without step 7."""
+        if not self.use_braking or self.collision is None:
+            return torch.full_like(x.q[:, :1], float("inf"))
+        if separation is None:
+            return self.collision.separations(x.q)
+        clear = separation.reshape(x.q.shape[0], -1).to(x.q.dtype)
+        return torch.where(x.finite.unsqueeze(-1), clear, torch.full_like(clear, float("inf")))
+
+    def _predict(self, motion: _Motion, cmd: Tensor, traced: bool) -> tuple[_Checked, Tensor, Tensor]:
+        """The predicted end of the period under ``cmd``: step 7's verdict on it (many rows: the check
+        predicts the end for Algorithm 5 too) and mu, kappa there (N,)."""
+        if self.use_braking and not traced:
+            return self._check(motion, cmd)
+        no = torch.zeros_like(cmd[:, 0], dtype=torch.bool)
+        q1, _ = speedj_at(motion.start, motion.qd_start, cmd, motion.accel, self.cycle_s, [self.cycles])
+        mu_next, kappa_next, _ = self.kinematics.metrics(q1[:, -1])
+        return _Checked(~no, no, no, no, no), mu_next, kappa_next
+
+    def _fuzzy_class(self, cmd: Tensor, mu: Tensor, kappa: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        """Step 6: the fuzzy class's velocity scale on the predicted state (hard mode), with its info."""
+        if not self.use_class_scale:
+            return cmd, {}
+        fz = self.fuzzy(mu, kappa, cmd.abs().mean(-1), True, None)
+        class_scale = self.class_scale.to(cmd.dtype)[fz.label]
+        info = {"fuzzy_class": fz.label, "fuzzy_score": fz.score.to(cmd.dtype), "class_scale": class_scale}
+        return cmd * class_scale.unsqueeze(-1), info
+
+    def _braking(
+        self, motion: _Motion, checked_cmd: Tensor, cmd: Tensor, verdict: _Checked, traced: bool
+    ) -> tuple[Tensor, _Checked]:
+        """Step 7: the largest admissible scale (N,) of ``cmd`` (1 without step 7) and its verdict.
+        ``verdict`` is the check of ``checked_cmd``; rows that steps 5-6 changed are checked again."""
+        if not self.use_braking:
+            return torch.ones_like(cmd[:, 0]), verdict
+        if traced:
+            return self._every_candidate(motion, cmd)
+        changed = (cmd != checked_cmd).any(-1)  # Algorithm 5 or the fuzzy class scaled it
+        verdict = self._recheck(motion, cmd, changed, verdict)
+        return self._ladder(motion, cmd, verdict), verdict
+
+    def _output(self, cmd: Tensor, stop: Tensor, keep_latch: bool) -> Tensor:
+        """The final clamp: within the speed limits, zeros where stopped; the module's latch takes ``stop``
+        unless the caller passed its own."""
+        vmax = self.qd_max.to(cmd.dtype)
+        out = torch.minimum(torch.maximum(cmd, -vmax), vmax)
+        if keep_latch:
+            self.latched = stop
+        return torch.where(stop.unsqueeze(-1), torch.zeros_like(out), out)
