@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # tiny_run, shared with tests/eval
+sys.path.insert(0, str(Path(__file__).parent))  # tiny_run, shared with tests/evaluation
 
 from tiny_run import one_thread as _one_thread  # noqa: F401  (autouse fixture)
 

@@ -9,4 +9,4 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from standin import Addresses, ursim_fixture
 
-ursim = ursim_fixture(Addresses(40, 250))  # tests/eval uses 127.0.0.20 to 39
+ursim = ursim_fixture(Addresses(40, 250))  # tests/evaluation uses 127.0.0.20 to 39

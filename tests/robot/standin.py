@@ -1,6 +1,6 @@
 """The URSim stand-in as a subprocess on a 127.0.0.x address of its own, with a bounded lifetime.
 
-Shared by tests/robot (addresses from 127.0.0.40) and tests/eval (127.0.0.20 to 39). ur_rtde's
+Shared by tests/robot (addresses from 127.0.0.40) and tests/evaluation (127.0.0.20 to 39). ur_rtde's
 constructors hold the GIL, so the server must be another process; ur_rtde's ports are fixed (30004,
 29999, 30003), so each server gets its own loopback address instead.
 """

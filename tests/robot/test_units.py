@@ -18,9 +18,9 @@ from ur10rl.robot import (
     make_monitor,
 )
 from ur10rl.robot.pose import matrix_from_pose, pose_from_matrix
-from ur10rl.ursim.arm import SimArm
-from ur10rl.ursim.protocol import CONTROLLERS, output_type
-from ur10rl.ursim.script import ProgramReader
+from ur10rl.standin.arm import SimArm
+from ur10rl.standin.protocol import CONTROLLERS, output_type
+from ur10rl.standin.script import ProgramReader
 
 
 def test_pose_vectors_match_scipy_rotation_vectors():
@@ -156,7 +156,7 @@ def test_importing_the_robot_package_stays_light():
 
     heavy = ("rtde_control", "rtde_receive", "pybullet", "rich")
     code = (
-        f"import sys, ur10rl.robot, ur10rl.ursim; print(','.join(m for m in {heavy!r} if m in sys.modules))"
+        f"import sys, ur10rl.robot, ur10rl.standin; print(','.join(m for m in {heavy!r} if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

@@ -11,8 +11,8 @@ import torch
 
 from ur10rl.kinematics import load_kinematics
 from ur10rl.robot.pose import pose_from_matrix
-from ur10rl.ursim import URRTDE_VERSION
-from ur10rl.ursim.script import Command, ScriptMismatchError, parse_control_script
+from ur10rl.standin import URRTDE_VERSION
+from ur10rl.standin.script import Command, ScriptMismatchError, parse_control_script
 
 rtde_receive = pytest.importorskip("rtde_receive")
 rtde_control = pytest.importorskip("rtde_control")
@@ -95,7 +95,7 @@ def test_ur_rtde_is_the_release_the_stand_in_follows():
     installed = importlib.metadata.version("ur_rtde")
     assert installed == URRTDE_VERSION, (
         f"ur_rtde {installed} is installed; the stand-in follows {URRTDE_VERSION}: re-read its control "
-        "script and rtde_control_interface.cpp, update ur10rl/ursim, then URRTDE_VERSION"
+        "script and rtde_control_interface.cpp, update ur10rl/standin, then URRTDE_VERSION"
     )
 
 

@@ -29,8 +29,8 @@ from ur10rl.paths import conf_dir
 register_schema()
 
 
-# its own search path (conf/evaluate/): conf/backend/ would turn `backend=...` into a group choice
-@hydra.main(config_path=str(conf_dir() / "evaluate"), config_name="eval", version_base="1.3")
+# its own search path (conf/evaluation/): conf/backend/ would turn `backend=...` into a group choice
+@hydra.main(config_path=str(conf_dir() / "evaluation"), config_name="eval", version_base="1.3")
 def main(raw: DictConfig) -> None:
     from ur10rl.evaluation import EvaluationAborted, evaluate
     from ur10rl.robot.base import RobotError

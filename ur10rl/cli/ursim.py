@@ -16,8 +16,8 @@ import asyncio
 import ipaddress
 
 from ur10rl.kinematics.model import load_robot_model
-from ur10rl.ursim.controller import FAULTS
-from ur10rl.ursim.server import PORTS, StandIn, StandInConfig
+from ur10rl.standin.controller import FAULTS
+from ur10rl.standin.server import PORTS, StandIn, StandInConfig
 
 
 def parse_args(argv: list[str] | None = None) -> StandInConfig:

@@ -1,4 +1,4 @@
-"""The schema of ``conf/evaluate/eval.yaml`` (``ur10rl-eval``), registered in Hydra's ConfigStore."""
+"""The schema of ``conf/evaluation/eval.yaml`` (``ur10rl-eval``), registered in Hydra's ConfigStore."""
 
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ class MonitorSettings:
 
 @dataclass
 class EvalConfig:
-    """``conf/evaluate/eval.yaml``: what to evaluate (``checkpoint`` or ``policy``), where, against what."""
+    """``conf/evaluation/eval.yaml``: what to evaluate (``checkpoint`` or ``policy``), where, against what."""
 
     checkpoint: str | None = None  # checkpoint.pt or run directory
     policy: str | None = None  # an exported policy.pt (policy.json beside it)

@@ -206,7 +206,7 @@ def test_the_eval_config_composes_into_its_schema_and_validates():
     from ur10rl.paths import conf_dir
 
     register_schema()
-    with initialize_config_dir(config_dir=str(conf_dir() / "evaluate"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(conf_dir() / "evaluation"), version_base="1.3"):
         cfg = OmegaConf.to_object(compose("eval", overrides=["checkpoint=x", "backend=pybullet"]))
     assert isinstance(cfg, EvalConfig) and cfg.validate().backend == "pybullet"
     assert set(cfg.baselines) == {"classical", "no_safety"} and cfg.eval.starts_file is None

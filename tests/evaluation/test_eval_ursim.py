@@ -134,7 +134,7 @@ def test_the_ursim_settings_compose_and_validate():
         "robot.model=ur10e",
         "preset=paper_demo",
     ]
-    with initialize_config_dir(config_dir=str(conf_dir() / "evaluate"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(conf_dir() / "evaluation"), version_base="1.3"):
         cfg = OmegaConf.to_object(compose("eval", overrides=overrides))
         with pytest.raises(ConfigCompositionException):
             compose("eval", overrides=["checkpoint=x", "backend=ursim", "robot.hots=10.0.0.5"])
@@ -244,7 +244,7 @@ def test_the_paper_demo_preset(ursim, request, model):
         *(f"checkpoint={short_run}", "backend=ursim", "preset=paper_demo", f"robot.host={server.host}"),
         *(f"robot.model={model}", "plots=false", "trajectories=false", *RELAXED_CLI),
     ]
-    with initialize_config_dir(config_dir=str(conf_dir() / "evaluate"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(conf_dir() / "evaluation"), version_base="1.3"):
         cfg = OmegaConf.to_object(compose("eval", overrides=overrides))
     doc = evaluate(cfg, short_run.parent / f"demo_{model}")
     demo = doc["paper_demo"]

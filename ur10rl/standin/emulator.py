@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ur10rl.ursim.arm import Mode
-from ur10rl.ursim.script import Command, ControlScript
+from ur10rl.standin.arm import Mode
+from ur10rl.standin.script import Command, ControlScript
 
 if TYPE_CHECKING:
-    from ur10rl.ursim.controller import Controller
+    from ur10rl.standin.controller import Controller
 
 __all__ = ["ControlScriptEmulator"]
 

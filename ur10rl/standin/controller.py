@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from ur10rl.ursim.arm import Mode, SimArm
-from ur10rl.ursim.emulator import ControlScriptEmulator
-from ur10rl.ursim.protocol import OUTPUT_TYPES, VECTOR_SIZES, ControllerSpec, output_type
-from ur10rl.ursim.script import ScriptMismatchError, parse_control_script
+from ur10rl.standin.arm import Mode, SimArm
+from ur10rl.standin.emulator import ControlScriptEmulator
+from ur10rl.standin.protocol import OUTPUT_TYPES, VECTOR_SIZES, ControllerSpec, output_type
+from ur10rl.standin.script import ScriptMismatchError, parse_control_script
 
 __all__ = [
     "FAULTS",

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from ur10rl.ursim.controller import Controller
-from ur10rl.ursim.dashboard import WELCOME, dashboard_reply
-from ur10rl.ursim.protocol import (
+from ur10rl.standin.controller import Controller
+from ur10rl.standin.dashboard import WELCOME, dashboard_reply
+from ur10rl.standin.protocol import (
     CONTROLLERS,
     HEADER,
     VECTOR_SIZES,
@@ -35,7 +35,7 @@ from ur10rl.ursim.protocol import (
     pack_packet,
     struct_for,
 )
-from ur10rl.ursim.script import ProgramReader
+from ur10rl.standin.script import ProgramReader
 
 __all__ = ["PORTS", "StandIn", "StandInConfig"]
 

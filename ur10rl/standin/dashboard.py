@@ -8,7 +8,7 @@ controller for an unknown command.
 
 from __future__ import annotations
 
-from ur10rl.ursim.controller import ROBOT_MODE_NAMES, SAFETY_MODE_NAMES, Controller, RuntimeState
+from ur10rl.standin.controller import ROBOT_MODE_NAMES, SAFETY_MODE_NAMES, Controller, RuntimeState
 
 __all__ = ["WELCOME", "dashboard_reply"]
 
