@@ -18,8 +18,8 @@ import time
 import torch
 
 from ur10rl.kinematics import load_ik_config, load_kinematics, solve_ik
-from ur10rl.kinematics.ik_analytic import base_column, ik_position
-from ur10rl.kinematics.ik_scipy import solve_ik_scipy
+from ur10rl.kinematics.ik.analytic import base_column, ik_position
+from ur10rl.kinematics.ik.reference import solve_ik_scipy
 
 
 def targets(kin, cfg, n: int, seed: int) -> torch.Tensor:

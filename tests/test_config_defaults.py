@@ -38,7 +38,7 @@ from omegaconf import MISSING, OmegaConf
 from ur10rl.cli.export import ExportConfig
 from ur10rl.envs.config import EnvConfig, TaskConfig
 from ur10rl.evaluation.config import EvalConfig
-from ur10rl.kinematics.ik_config import IKConfig
+from ur10rl.kinematics.ik.config import IKConfig
 from ur10rl.kinematics.workspace import WorkspaceConfig
 from ur10rl.paths import conf_dir
 from ur10rl.rl.config import LoggerConfig, TrainConfig
@@ -186,7 +186,7 @@ PAIRS = [
     Pair(LoggerConfig, "logger/csv.yaml"),
     Pair(LoggerConfig, "logger/wandb.yaml", beside="logger/csv.yaml"),
     Pair(LoggerConfig, "logger/mlflow.yaml", beside="logger/csv.yaml"),
-    Pair(EvalConfig, "evaluate/eval.yaml"),
+    Pair(EvalConfig, "evaluation/eval.yaml"),
     Pair(IKConfig, "ik/default.yaml"),
     Pair(WorkspaceConfig, "workspace.yaml"),
     Pair(ExportConfig, "export.yaml"),

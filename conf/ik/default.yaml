@@ -12,7 +12,7 @@ mu_th: 0.05
 kappa_th: 50.0
 sigma_th: 0.034
 
-# Starting points. "analytic": the best closed-form solutions (ur10rl.kinematics.ik_analytic): for a
+# Starting points. "analytic": the best closed-form solutions (ur10rl.kinematics.ik.analytic): for a
 # position target the num_guesses with the largest mu among analytic_samples points of its
 # (q5, q2+q3+q4) self-motion x 4 branches; for a pose all 8. "guesses": the first num_guesses fixed
 # postures below, q1 relative to the target azimuth (the paper uses 5 guesses, values not given).

@@ -18,8 +18,8 @@ from scipy.spatial.transform import Rotation
 
 from ur10rl.kinematics import IKReason, load_ik_config, load_kinematics, solve_ik
 from ur10rl.kinematics.ik import ik_candidates
-from ur10rl.kinematics.ik_analytic import base_column, ik_pose
-from ur10rl.kinematics.ik_scipy import solve_ik_scipy
+from ur10rl.kinematics.ik.analytic import base_column, ik_pose
+from ur10rl.kinematics.ik.reference import solve_ik_scipy
 
 MM = 1e-3
 
@@ -123,7 +123,7 @@ def test_pose_targets_agree_with_the_closed_form(kin, cfg):
 
 def test_position_targets_reach_the_best_closed_form_mu(kin, cfg):
     """The null-space ascent gets at least as far as a dense closed-form sampling of the self-motion."""
-    from ur10rl.kinematics.ik_analytic import ik_position
+    from ur10rl.kinematics.ik.analytic import ik_position
 
     _, pos = _targets(kin, cfg, 30, 3)
     a = torch.linspace(-math.pi, math.pi, 49, dtype=torch.float64)[:-1]

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from ur10rl.kinematics import load_kinematics
-from ur10rl.kinematics.ik_analytic import (
+from ur10rl.kinematics.ik.analytic import (
     analytic_seeds,
     base_column,
     ik_pose,

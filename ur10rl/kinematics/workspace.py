@@ -30,7 +30,7 @@ import torch
 
 from ur10rl.kinematics.chain import Kinematics, load_kinematics
 from ur10rl.kinematics.ik import IKConfig, IKReason, solve_ik
-from ur10rl.kinematics.ik_analytic import ik_position
+from ur10rl.kinematics.ik.analytic import ik_position
 from ur10rl.kinematics.metrics import KAPPA_MAX
 from ur10rl.kinematics.model import RobotModel
 

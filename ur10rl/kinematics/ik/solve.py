@@ -11,7 +11,7 @@ nothing. Here every target x guess is one row of a batch:
 
 1. prechecks per target (NaN, off the plane, beyond reach, in the base column) give a reason at once;
 2. the starts: ``guesses_deg`` (q1 relative to the target's azimuth) or, with ``seeding=analytic``,
-   the best closed-form solutions (``ik_analytic``), plus ``q_seed`` if given;
+   the best closed-form solutions (``analytic``), plus ``q_seed`` if given;
 3. Levenberg-Marquardt on the kinematics API, dq = J^T (J J^T + lambda I)^-1 e, with Sugihara's
    damping lambda = |e|^2 + damping (no line search; robust far from the target and at singularities);
 4. position targets leave three DoF free: steps along the gradient of log mu projected into the null
@@ -32,14 +32,14 @@ import torch
 from torch import Tensor
 
 from ur10rl.kinematics.chain import Kinematics, load_kinematics
-from ur10rl.kinematics.ik_analytic import (
+from ur10rl.kinematics.ik.analytic import (
     analytic_seeds,
     base_column,
     position_reachable,
     rotvec_to_matrix,
     wrap_angle,
 )
-from ur10rl.kinematics.ik_config import IKConfig, IKReason, IKSeeding, ik_settings, load_ik_config
+from ur10rl.kinematics.ik.config import IKConfig, IKReason, IKSeeding, ik_settings, load_ik_config
 
 __all__ = ["IKCandidates", "IKConfig", "IKProblem", "IKReason", "IKResult", "IKSeeding", "ik_candidates"]
 __all__ += ["ik_problem", "ik_settings", "initial_guesses", "load_ik_config", "select_best", "solve_ik"]
