@@ -68,12 +68,16 @@ def test_smoke_run_end_to_end_and_resume(tmp_path):
     for name in ("checkpoint.pt", "eval.json", "training.png", "policy.pt", "policy.pt2", "policy.json"):
         assert (run / name).is_file(), name
     assert (run / "metrics" / "scalars" / "success_rate.csv").is_file()
+    assert (run / "metrics" / "scalars" / "held_out" / "success_rate.csv").is_file()
+    hp = (run / "metrics" / "texts" / "hparams0.txt").read_text()  # the resolved config, once
+    assert "algo.frames_per_batch: 2048" in hp and "task.weights.stop: -50.0" in hp
     assert 0.0 <= result["success_rate"] <= 1.0 and result["episodes"] == 16
     state = load_checkpoint(run)
     assert state["trainer"]["frames"] == 6144 and state["trainer"]["iteration"] == 3
     # resume: counters and curriculum continue from the checkpoint
     resumed = train(composed([*TINY, "total_frames=10240", f"resume={run}"]), run)
     state2 = load_checkpoint(run)
+    assert not (run / "metrics" / "texts" / "hparams1.txt").exists()  # a resumed run logs no new hparams
     assert state2["trainer"]["frames"] == 10240 and state2["trainer"]["iteration"] == 5
     assert state2["trainer"]["curriculum"]["stage"] >= state["trainer"]["curriculum"]["stage"]
     assert len(state2["rows"]) == 5 and 0.0 <= resumed["success_rate"] <= 1.0
@@ -161,6 +165,63 @@ def test_tensorboard_and_mlflow_write_into_the_run_directory(tmp_path, monkeypat
     if logger == "mlflow":  # the metric file holds both values
         values = [line.split()[1] for line in files[0].read_text().splitlines()]
         assert values == ["0.5", "0.75"]
+
+
+def test_hparams_are_the_resolved_config_flat():
+    from omegaconf import OmegaConf
+
+    from ur10rl.cli.train import hparams
+
+    cfg = composed([])
+    flat = hparams(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True))
+    assert flat["algo.lr"] == cfg.algo.lr and flat["seed"] == cfg.seed
+    assert flat["task.weights.stop"] == cfg.task.weights["stop"]
+    assert flat["export_formats"] == str(cfg.export_formats)  # lists as text
+    assert all(isinstance(v, bool | int | float | str) for v in flat.values())
+
+
+def test_a_resumed_run_continues_the_same_mlflow_run(tmp_path, monkeypatch):
+    from ur10rl.cli.train import _logger, hparams, tracking_ids
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    cfg = composed(["logger=mlflow"])
+    first = _logger(cfg, tmp_path)
+    first.log_hparams(hparams({"algo": {"lr": 5e-4}, "seed": 0}))
+    first.log_metrics({"success_rate": 0.5, "stage": 1}, step=1)
+    ids = tracking_ids(first)
+    first.close()
+    again = _logger(cfg, tmp_path, ids)  # what train() builds from a checkpoint's "tracking"
+    again.log_metrics({"success_rate": 0.75}, step=2)
+    assert tracking_ids(again) == ids
+    again.close()
+    runs = [p.parent.parent for p in tmp_path.rglob("metrics/success_rate")]
+    assert len(runs) == 1, runs  # one run, not one per start
+    values = [line.split()[1] for line in (runs[0] / "metrics" / "success_rate").read_text().splitlines()]
+    assert values == ["0.5", "0.75"]
+    assert (runs[0] / "params" / "algo.lr").read_text() == "0.0005"
+    fresh = _logger(cfg, tmp_path)  # without ids: a new run
+    assert tracking_ids(fresh) != ids
+    fresh.close()
+
+
+def test_a_resumed_run_continues_the_same_wandb_run(tmp_path, monkeypatch):
+    pytest.importorskip("wandb")
+    from ur10rl.cli.train import _logger, tracking_ids
+
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    cfg = composed(["logger=wandb"])
+    first = _logger(cfg, tmp_path)
+    first.log_metrics({"success_rate": 0.5}, step=1)
+    ids = tracking_ids(first)
+    first.close()
+    again = _logger(cfg, tmp_path, ids)
+    again.log_metrics({"success_rate": 0.75}, step=2)
+    again.close()
+    runs = sorted((tmp_path / "wandb").glob("offline-run-*"))  # one directory per process start
+    assert len(runs) == 2 and all((r / f"run-{ids['wandb']}.wandb").is_file() for r in runs), [
+        sorted(p.name for p in r.iterdir()) for r in runs
+    ]
 
 
 def test_curriculum_events_are_in_finishing_order():

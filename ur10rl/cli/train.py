@@ -21,6 +21,7 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import hydra
 import torch
@@ -44,14 +45,19 @@ def _config(cfg: DictConfig) -> TrainConfig:
     return out
 
 
-def _logger(cfg: TrainConfig, out: Path):
-    """TorchRL's logger for ``cfg.logger``; every one writes into the run directory by default."""
+def _logger(cfg: TrainConfig, out: Path, ids: dict[str, str] | None = None):
+    """TorchRL's logger for ``cfg.logger``; every one writes into the run directory by default. ``ids``:
+    the tracking run ids a checkpoint recorded (``tracking_ids``): a resumed run continues the same
+    wandb / MLflow run instead of starting another."""
     from torchrl.record import loggers
 
-    name = cfg.logger.name
+    name, ids = cfg.logger.name, ids or {}
     if name == "wandb":
+        import uuid
+
+        run_id = ids.get("wandb") or uuid.uuid4().hex[:12]
         return loggers.WandbLogger(exp_name=out.name, offline=not cfg.logger.online, save_dir=str(out),
-                                   project=cfg.logger.project)  # fmt: skip
+                                   project=cfg.logger.project, id=run_id)  # fmt: skip
     if name == "tensorboard":
         return loggers.TensorboardLogger(exp_name="tensorboard", log_dir=str(out))
     if name == "mlflow":
@@ -59,13 +65,64 @@ def _logger(cfg: TrainConfig, out: Path):
         if uri is None:  # MLflow keeps its local file store only on request
             os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
             uri = (out / "mlruns").resolve().as_uri()
-        return loggers.MLFlowLogger(exp_name=cfg.logger.project, tracking_uri=uri)
+        return _mlflow_logger(cfg.logger.project, uri, ids.get("mlflow"))
     return loggers.CSVLogger(exp_name="metrics", log_dir=str(out))
 
 
+def _mlflow_logger(experiment: str, uri: str, run_id: str | None):
+    """TorchRL's ``MLFlowLogger``, continuing MLflow run ``run_id`` when given (TorchRL's always starts
+    a new one) and ending its run on ``close()`` (TorchRL's leaves it active)."""
+    from torchrl.record.loggers import MLFlowLogger
+
+    class _Resumable(MLFlowLogger):
+        def _create_experiment(self):
+            import mlflow
+
+            if run_id is None:
+                return super()._create_experiment()
+            run = mlflow.start_run(run_id=run_id)
+            self.id = run.info.experiment_id
+            return run
+
+        def shutdown(self, timeout: float | None = None) -> None:
+            import mlflow
+
+            ended = self._service_shutdown
+            super().shutdown(timeout)
+            active = mlflow.active_run()
+            if not ended and active is not None and active.info.run_id == self.experiment.info.run_id:
+                mlflow.end_run()
+
+    return _Resumable(exp_name=experiment, tracking_uri=uri)
+
+
+def tracking_ids(tracker) -> dict[str, str]:
+    """The ids that let a resumed run continue the same tracking run (wandb, MLflow), else {}."""
+    from torchrl.record.loggers import MLFlowLogger, WandbLogger
+
+    if isinstance(tracker, WandbLogger):
+        return {"wandb": str(tracker.experiment.id)}
+    if isinstance(tracker, MLFlowLogger):
+        return {"mlflow": str(tracker.experiment.info.run_id)}
+    return {}
+
+
+def hparams(resolved: dict) -> dict[str, Any]:
+    """The resolved config as flat ``a.b.c`` keys with plain values (what every tracker's hparams take:
+    lists and None as text)."""
+    out: dict[str, Any] = {}
+    for key, value in resolved.items():
+        if isinstance(value, dict):
+            out.update({f"{key}.{k}": v for k, v in hparams(value).items()})
+        else:
+            out[key] = value if isinstance(value, bool | int | float | str) else str(value)
+    return out
+
+
 def _setup(cfg: TrainConfig):
-    """(env, trainer, rows): the training env, the PPO trainer with its curriculum, and the log rows so
-    far (restored with the trainer, the RNGs and the env's sampler from ``cfg.resume``)."""
+    """(env, trainer, rows, ids): the training env, the PPO trainer with its curriculum, the log rows so
+    far and the tracking run ids (restored with the trainer, the RNGs and the env's sampler from
+    ``cfg.resume``)."""
     from ur10rl.envs import make_env_from_config
     from ur10rl.rl.checkpoint import load_checkpoint, set_rng_state
     from ur10rl.rl.curriculum import Curriculum
@@ -77,41 +134,67 @@ def _setup(cfg: TrainConfig):
     settle = cfg.task.horizon_steps * env.batch_size.numel()  # one horizon of every env (curriculum.py)
     trainer = PPOTrainer(env, cfg.algo, Curriculum(cfg.curriculum, settle), device=cfg.env.device)
     rows: list[dict[str, float]] = []
+    ids: dict[str, str] = {}
     if cfg.resume is not None:
         state = load_checkpoint(cfg.resume)
         trainer.load_state_dict(state["trainer"])
         set_rng_state(state["rng"])
         if state.get("env_rng") is not None and hasattr(env, "_rng"):
             env._rng.set_state(state["env_rng"])
-        rows = state["rows"]
+        rows, ids = state["rows"], dict(state.get("tracking") or {})
         log.info("resumed from %s at %d frames", cfg.resume, trainer.frames)
-    return env, trainer, rows
+    return env, trainer, rows, ids
 
 
 def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
-    """The whole job: envs, PPO iterations with checkpoints, plots, held-out evaluation, export."""
-    from tqdm import tqdm
-
+    """The whole job: envs, PPO iterations with checkpoints, plots, held-out evaluation, export. The
+    tracker gets the resolved config as hparams (a new run), one dict of metrics per iteration and the
+    held-out figures, and is closed on every way out."""
     from ur10rl.rl.checkpoint import rng_state, save_checkpoint
     from ur10rl.rl.report import plot_training
 
-    env, trainer, rows = _setup(cfg)
+    env, trainer, rows, ids = _setup(cfg)
+    tracker = _logger(cfg, out, ids)
+    resolved = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
+    ckpt = out / "checkpoint.pt"
+
+    def checkpoint() -> None:
+        env_rng = env._rng.get_state() if hasattr(env, "_rng") else None  # ParallelEnv workers keep their own
+        state = {"trainer": trainer.state_dict(), "rng": rng_state(), "env_rng": env_rng, "rows": rows}
+        save_checkpoint(ckpt, state | {"config": resolved, "tracking": tracking_ids(tracker)})
+
+    try:
+        if cfg.resume is None:
+            tracker.log_hparams(hparams(resolved))
+        signum = _iterate(cfg, trainer, rows, tracker, checkpoint)
+        if signum is not None:
+            log.warning("stopped by signal %d; checkpoint at %s", signum, ckpt)
+            env.close()
+            sys.exit(128 + signum)
+        plot_training(rows, [e["step"] for e in trainer.curriculum.events], out)
+        env.close()
+        held_out = _held_out(cfg, out, trainer.curriculum.events)
+        figures = {k: held_out[k] for k in ("success_rate", "emergency_stops", "capsule_contact_episodes")}
+        tracker.log_metrics({f"held_out/{k}": v for k, v in figures.items()}, step=trainer.frames)
+        if cfg.export_formats:  # every run directory holds a deployable policy
+            _export(cfg, ckpt, out)
+        return held_out
+    finally:
+        tracker.close()  # flushes and ends the tracking run (an error, a signal, the end)
+
+
+def _iterate(cfg: TrainConfig, trainer, rows: list, tracker, checkpoint) -> int | None:
+    """PPO iterations until ``total_frames``, the time budget or SIGINT/SIGTERM (returned, else None),
+    a checkpoint every ``checkpoint_every`` iterations and on the way out."""
+    from tqdm import tqdm
+
     stop = {"signal": None}
 
     def _on_signal(signum, _frame):
         stop["signal"] = signum
 
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    tracker = _logger(cfg, out)
-    ckpt = out / "checkpoint.pt"
     started = time.perf_counter()
-
-    def checkpoint() -> None:
-        resolved = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
-        env_rng = env._rng.get_state() if hasattr(env, "_rng") else None  # ParallelEnv workers keep their own
-        state = {"trainer": trainer.state_dict(), "rng": rng_state(), "env_rng": env_rng, "rows": rows}
-        save_checkpoint(ckpt, state | {"config": resolved})
-
     bar = tqdm(
         total=cfg.total_frames, initial=trainer.frames, unit="frame", unit_scale=True, dynamic_ncols=True
     )
@@ -121,8 +204,7 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
                 break
             stats = trainer.iteration_step()
             rows.append(stats)
-            for key, value in stats.items():
-                tracker.log_scalar(key, value, step=int(stats["frames"]))
+            tracker.log_metrics(stats, step=int(stats["frames"]))
             bar.update(int(stats["frames"]) - bar.n)
             bar.set_postfix(success=f"{stats.get('success_rate', 0):.2f}", stage=int(stats["stage"]),
                             fps=f"{stats['fps']:.0f}")  # fmt: skip
@@ -133,17 +215,7 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
         checkpoint()
         for s, handler in old.items():
             signal.signal(s, handler)
-    if stop["signal"] is not None:
-        log.warning("stopped by signal %d; checkpoint at %s", stop["signal"], ckpt)
-        env.close()
-        sys.exit(128 + stop["signal"])
-    events = [e["step"] for e in trainer.curriculum.events]
-    plot_training(rows, events, out)
-    env.close()
-    held_out = _held_out(cfg, out, trainer.curriculum.events)
-    if cfg.export_formats:  # every run directory holds a deployable policy
-        _export(cfg, ckpt, out)
-    return held_out
+    return stop["signal"]
 
 
 def _export(cfg: TrainConfig, ckpt: Path, out: Path) -> None:
