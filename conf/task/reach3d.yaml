@@ -12,7 +12,8 @@ curriculum_radius: null   # m, targets within this distance of the start TCP; nu
 collision_free_samples: true  # no start or target configuration in self-collision (URDF geometry, PyBullet)
 # The target configuration lies in the start's singularity-free cell (ur10rl/kinematics/cells.py):
 # reaching a target of another cell crosses det J = 0, where Algorithm 5 stops the arm. false: the
-# first sampler (4.5 % of its whole-workspace pairs were of that kind).
+# first sampler (5.7 % of its held-out target positions no admissible configuration of the start's
+# cell reaches: scripts/cell_reachability.py).
 targets_in_start_cell: true
 # Distance the distance and progress terms shape with: path (along the way the base can turn
 # without passing its limit, ours) or euclidean (the paper). Success is always the straight distance.

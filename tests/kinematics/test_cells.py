@@ -76,3 +76,59 @@ def test_a_full_turn_of_the_shoulder_crosses_two_bands(arm):
     at_centre = q.clone()
     at_centre[:, 1] = centre
     assert torch.equal(cells.index(at_centre), cells.index(q))
+
+
+def _pairs(robot: str, n: int, in_cell: bool):
+    from ur10rl.envs import make_env
+
+    env = make_env(
+        "kinematic", robot=robot, num_envs=n, seed=12345, task_overrides={"targets_in_start_cell": in_cell}
+    )
+    env.reset()
+    return env.q.double().clone(), env.target.double().clone()
+
+
+@pytest.mark.parametrize("robot", ["ur10", "ur10e"])
+def test_reachable_finds_every_target_the_sampler_drew_from_the_start_cell(robot):
+    """Ground truth: the in-cell sampler drew each target from a configuration of the start's cell that
+    is NORMAL at rest and free of contact, so every one of them is reachable."""
+    from ur10rl.kinematics.cells import reachable
+
+    kin = load_kinematics(robot, dtype=torch.float64)
+    q0, target = _pairs(robot, 128, in_cell=True)
+    r = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, grid=24)
+    assert bool(r.ok.all()), int((~r.ok).sum())
+
+
+def test_every_goal_reachable_returns_is_in_the_cell_at_the_target_and_admissible():
+    from ur10rl.kinematics.cells import reachable
+    from ur10rl.kinematics.collision import CapsuleCollision
+
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    cells = SingularityCells(kin.model)
+    q0, target = _pairs("ur10", 256, in_cell=False)  # the first sampler: some targets of other cells
+    far = torch.tensor([[3.0, 0.0, 0.5]], dtype=torch.float64)  # beyond reach
+    q0, target = torch.cat([q0, q0[:1]]), torch.cat([target, far])
+    r = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, clearance=0.005, grid=24)
+    assert not bool(r.ok[-1]) and bool(torch.isnan(r.q[-1]).all())
+    assert 0 < int((~r.ok).sum()) - 1 < 64 and bool(torch.isnan(r.q[~r.ok]).all())
+    q, start = r.q[r.ok], q0[r.ok]
+    assert bool(cells.same(q, start).all())
+    fk = kin.forward(q)[..., :3, 3]
+    assert float((fk - target[r.ok]).norm(dim=-1).max()) < 1e-9
+    assert bool(((q >= kin.q_min) & (q <= kin.q_max)).all())
+    mu, kappa, _ = kin.metrics(q)
+    assert bool((mu >= 0.01).all()) and bool((kappa <= 100.0).all())
+    assert bool((CapsuleCollision(kin.model).to(torch.float64).clearance(q) >= 0.005).all())
+    again = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, clearance=0.005, grid=24)
+    assert torch.equal(again.ok, r.ok)  # no random draw
+
+
+def test_a_finer_grid_changes_almost_no_verdict():
+    from ur10rl.kinematics.cells import reachable
+
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    q0, target = _pairs("ur10", 256, in_cell=False)
+    coarse = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, grid=24).ok
+    fine = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, grid=48).ok
+    assert int((coarse != fine).sum()) <= 3  # the two grids share no point

@@ -20,18 +20,26 @@ that Algorithm 5 lets run without a self-collision, so a reach target is only fa
 configuration of the start's cell reaches it (``ur10rl.envs.sampling`` draws target configurations
 from the start's cell). The converse (a cell is connected within mu >= mu_critical and the joint
 limits) is not proven here; the held-out evaluation measures it.
+
+``reachable(kin, q_start, target, ...)`` asks it of a target *position*: is tool0 there in some
+admissible configuration of the start's cell (closed-form IK over the free angles, moved into the cell
+by whole turns; ``scripts/cell_reachability.py``).
 """
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, NamedTuple
 
 import torch
 from torch import Tensor
 
 from ur10rl.kinematics.model import RobotModel
 
-__all__ = ["SingularityCells"]
+if TYPE_CHECKING:
+    from ur10rl.kinematics.chain import Kinematics
+
+__all__ = ["Reach", "SingularityCells", "reachable"]
 
 _PI = math.pi
 
@@ -71,3 +79,85 @@ class SingularityCells:
     def shoulder_centre(self, q3: Tensor, j: Tensor) -> Tensor:
         """q2 (rad) at the centre of shoulder band j for elbow angle q3 (theta = j pi)."""
         return j.to(q3.dtype) * _PI - self.band_phase(q3)
+
+
+class Reach(NamedTuple):
+    """``reachable``'s answer per pair: ``ok`` (B,) bool, and ``q`` (B, 6) rad, the goal configuration
+    in the start's cell with the largest mu (NaN where none was found)."""
+
+    ok: Tensor
+    q: Tensor
+
+
+def _into_cell(cells: SingularityCells, q: Tensor, want: Tensor) -> Tensor:
+    """The 2 pi representative of each configuration q (..., 6) in cell ``want`` (..., 3): q3, q5 and q2
+    shifted by whole turns (a turn moves floor(q3 / pi), floor(q5 / pi) and the shoulder band j by
+    2); NaN where the parities differ (no representative is in that cell)."""
+    have = cells.index(q)
+    d = want - have
+    even = (d.remainder(2) == 0).all(-1, keepdim=True)
+    shift = torch.zeros_like(q)
+    shift[..., 1] = d[..., 2].to(q.dtype) * _PI  # j + 2 per turn of q2
+    shift[..., 2] = d[..., 0].to(q.dtype) * _PI
+    shift[..., 4] = d[..., 1].to(q.dtype) * _PI
+    return torch.where(even, q + shift, torch.nan)
+
+
+def reachable(
+    kin: Kinematics,
+    q_start: Tensor,
+    target: Tensor,
+    *,
+    min_mu: float,
+    max_kappa: float,
+    clearance: float = 0.0,
+    grid: int = 24,
+    rows: int = 16,
+) -> Reach:
+    """Is tool0's position ``target`` reachable in the singularity-free cell of ``q_start``?
+
+    Args:
+        kin: the arm (float64 recommended).
+        q_start: (B, 6) rad; target: (B, 3) m, controller Base frame.
+        min_mu, max_kappa: what the goal configuration must satisfy at rest (Algorithm 5 NORMAL or
+            WARNING: mu_critical and kappa_critical; the kinematics layer takes them as numbers).
+        clearance: capsule clearance the goal keeps from self-collision and the mounting surface, m.
+        grid: the free angles q5 and phi = q2 + q3 + q4 are sampled on grid x grid points of a turn;
+            each gives the closed-form configurations of ``ik_position`` (4 branches), moved into the
+            start's cell by whole turns where the parities allow, then checked for the joint limits,
+            the metrics and the capsules. A sampled method: a position reachable only through a
+            window narrower than a grid step can be missed (tests/kinematics/test_cells.py measures it).
+        rows: pairs per batch (memory: rows x grid^2 x 4 configurations).
+
+    Returns:
+        ``Reach`` (ok, q): deterministic (no random draw).
+    """
+    from ur10rl.kinematics.collision import CapsuleCollision
+    from ur10rl.kinematics.ik.analytic import ik_position
+
+    cells, capsules = SingularityCells(kin.model), CapsuleCollision(kin.model).to(kin.dtype)
+    step = 2 * _PI / grid
+    a = torch.arange(grid, dtype=torch.float64) * step - _PI + step / 2
+    q5, phi = (x.reshape(-1) for x in torch.meshgrid(a, a, indexing="ij"))
+    lo, hi = kin.q_min.double(), kin.q_max.double()
+    ok_all, q_all = [], []
+    for s in range(0, q_start.shape[0], rows):
+        start, pos = q_start[s : s + rows].double(), target[s : s + rows].double()
+        sol = ik_position(kin, pos, q5, phi)
+        want = cells.index(start).unsqueeze(1).expand(*sol.q.shape[:-1], 3)
+        q = _into_cell(cells, sol.q, want)
+        good = sol.valid & torch.isfinite(q).all(-1) & ((q >= lo) & (q <= hi)).all(-1)
+        score = torch.full(good.shape, -1.0, dtype=torch.float64)
+        idx = good.nonzero(as_tuple=True)
+        if idx[0].numel():
+            cand = q[idx].to(kin.dtype)
+            mu, kappa, _ = kin.module.metrics(cand)
+            fine = (mu >= min_mu) & (kappa <= max_kappa)
+            fine &= ~capsules.collides(cand, clearance)
+            score[idx] = torch.where(fine, mu.double(), torch.full_like(mu.double(), -1.0))
+        best = score.argmax(-1)
+        pick = q[torch.arange(q.shape[0]), best]
+        found = score.amax(-1) >= 0.0
+        ok_all.append(found)
+        q_all.append(torch.where(found.unsqueeze(-1), pick, torch.nan))
+    return Reach(torch.cat(ok_all), torch.cat(q_all).to(kin.dtype))
