@@ -132,3 +132,15 @@ def test_a_finer_grid_changes_almost_no_verdict():
     coarse = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, grid=24).ok
     fine = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, grid=48).ok
     assert int((coarse != fine).sum()) <= 3  # the two grids share no point
+
+
+def test_reachable_names_bad_input():
+    from ur10rl.kinematics.cells import reachable
+
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    q0 = torch.zeros(2, 6, dtype=torch.float64)
+    target = torch.tensor([[0.5, 0.2, 0.5], [float("nan"), 0.0, 0.5]], dtype=torch.float64)
+    with pytest.raises(ValueError, match=r"non-finite start or target in rows \[1\]"):
+        reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0)
+    with pytest.raises(ValueError, match="q_start"):
+        reachable(kin, q0[:, :5], target, min_mu=0.01, max_kappa=100.0)

@@ -135,6 +135,15 @@ def reachable(
     from ur10rl.kinematics.collision import CapsuleCollision
     from ur10rl.kinematics.ik.analytic import ik_position
 
+    if q_start.shape[-1:] != (6,) or target.shape[-1:] != (3,) or q_start.shape[0] != target.shape[0]:
+        raise ValueError(
+            f"reachable needs q_start (B, 6) and target (B, 3), got {q_start.shape}, {target.shape}"
+        )
+    bad = ~(torch.isfinite(q_start).all(-1) & torch.isfinite(target).all(-1))
+    if bool(bad.any()):
+        raise ValueError(
+            f"reachable: non-finite start or target in rows {bad.nonzero().flatten().tolist()[:10]}"
+        )
     cells, capsules = SingularityCells(kin.model), CapsuleCollision(kin.model).to(kin.dtype)
     step = 2 * _PI / grid
     a = torch.arange(grid, dtype=torch.float64) * step - _PI + step / 2
