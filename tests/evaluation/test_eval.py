@@ -231,3 +231,35 @@ def test_policy_json_carries_the_runs_task_to_the_evaluation(short_run, tmp_path
     meta_path.write_text(json.dumps(meta))
     task = load_subject(EvalConfig(policy=str(paths["pt"]))).task
     assert task.plane is None and task.dt == meta["dt_s"] and task.horizon_s == meta["horizon_s"]
+
+
+def test_targets_unreachable_from_the_start_cell_are_reported_and_not_run(short_run, tmp_path):
+    from ur10rl.envs import make_env
+    from ur10rl.kinematics import load_kinematics
+    from ur10rl.kinematics.cells import SingularityCells, reachable
+
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    env = make_env("kinematic", num_envs=256, seed=12345, task_overrides={"targets_in_start_cell": False})
+    env.reset()
+    q0, tgt = env.q.double(), env.target.double()
+    ok = reachable(kin, q0, tgt, min_mu=0.01, max_kappa=100.0).ok
+    bad = int((~ok).nonzero()[0])  # the first sampler drew some targets of other cells
+    rows = [*(ok.nonzero().flatten()[:3].tolist()), bad]
+    s = "q1,q2,q3,q4,q5,q6\n" + "".join(",".join(f"{v:.17g}" for v in q0[i].tolist()) + "\n" for i in rows)
+    t = "x,y,z\n" + "".join(",".join(f"{v:.17g}" for v in tgt[i].tolist()) + "\n" for i in rows)
+    cfg = EvalConfig(checkpoint=str(short_run), baselines=[], plots=False, trajectories=False)
+    cfg.eval.starts_file, cfg.eval.targets_file = (
+        str(write(tmp_path / "s.csv", s)),
+        str(write(tmp_path / "t.csv", t)),
+    )
+    doc = evaluate(cfg, tmp_path / "ev")
+    flagged = doc["held_out"]["unreachable_from_start_cell"]
+    assert (flagged["pairs"], flagged["count"], doc["episodes"]) == (4, 1, 3)
+    assert flagged["rows"][0]["row"] == 3 and flagged["rows"][0]["target"] == pytest.approx(tgt[bad].tolist())
+    assert flagged["rows"][0]["start_cell"] == SingularityCells(kin.model).index(q0[bad]).tolist()
+    assert doc["methods"]["policy"]["episodes"] == 3 and "1 of 4 pairs not run" in doc["table"]
+    cfg.eval.starts_file = str(write(tmp_path / "s1.csv", "q1,q2,q3,q4,q5,q6\n" + s.splitlines()[-1] + "\n"))
+    cfg.eval.targets_file = str(write(tmp_path / "t1.csv", "x,y,z\n" + t.splitlines()[-1] + "\n"))
+    with pytest.raises(HeldOutError, match="none of the 1 targets is reachable"):
+        evaluate(cfg, tmp_path / "ev1")
+    assert not (tmp_path / "ev1").exists()

@@ -121,6 +121,41 @@ def _controllers(
     return methods, planner
 
 
+def _reachable_pairs(cfg: EvalConfig, subject: Subject, kin64, starts, targets):
+    """The pairs whose target position some admissible configuration of the start's cell reaches
+    (``cells.reachable``: within the limits, Algorithm 5 NORMAL or WARNING at rest, free of contact),
+    and the report of the others (row, target, the start's cell), which are not run: no safe controller
+    reaches them. The paper's demo preset is run as it is (it reports its reachability itself).
+
+    Raises:
+        HeldOutError: no pair is reachable (nothing would be evaluated).
+    """
+    from ur10rl.evaluation.episodes import HeldOutError
+    from ur10rl.kinematics.cells import SingularityCells, reachable
+
+    if cfg.preset is not None:
+        return starts, targets, None
+    em = subject.safety.emergency
+    ok = reachable(kin64, starts, targets, min_mu=em.mu_critical, max_kappa=em.kappa_critical).ok
+    cells = SingularityCells(kin64.model).index(starts.to(kin64.dtype))
+    rows = [
+        {"row": i, "target": targets[i].tolist(), "start_cell": cells[i].tolist()}
+        for i in (~ok).nonzero().flatten().tolist()
+    ]
+    report = {
+        "pairs": int(ok.numel()),
+        "count": len(rows),
+        "share": len(rows) / max(1, ok.numel()),
+        "rows": rows,
+    }
+    if not bool(ok.any()):
+        raise HeldOutError(
+            f"none of the {ok.numel()} targets is reachable from its start's singularity-free cell "
+            f"(first: row 0, target {targets[0].tolist()} m, start cell {cells[0].tolist()})"
+        )
+    return starts[ok], targets[ok], report
+
+
 class EvaluationAborted(RuntimeError):
     """A robot backend could not finish; eval.json was written with what ran. ``doc`` is its content."""
 
@@ -199,6 +234,7 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
     subject = load_subject(cfg)
     kin64 = load_kinematics(subject.robot, dtype=torch.float64)
     starts, targets = _pairs(cfg, subject, kin64)
+    starts, targets, unreachable = _reachable_pairs(cfg, subject, kin64, starts, targets)
     methods, planner = _controllers(cfg, subject, kin64)
     out = Path(out)
     runner = BACKENDS[str(cfg.backend)].from_eval(cfg, subject, out)  # a robot connects (and is checked) here
@@ -214,6 +250,13 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
         for path in plot_methods(out, runs.results, cfg.plot_episodes, thresholds):
             runs.files[path.stem] = path.name
     doc = _document(cfg, subject, runner, methods, runs, int(starts.shape[0]))
+    if unreachable is not None:
+        doc["held_out"]["unreachable_from_start_cell"] = unreachable
+        if unreachable["count"]:
+            doc["table"] += (
+                f"\nnote: {unreachable['count']} of {unreachable['pairs']} pairs not run: the target is "
+                "unreachable from the start's cell (eval.json: held_out.unreachable_from_start_cell)"
+            )
     (out / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
     if runs.aborted is not None:
         raise EvaluationAborted(f"evaluation aborted: {runs.aborted['reason']}", doc)
