@@ -131,14 +131,19 @@ def test_divergence_guard_skips_a_non_finite_update_and_restores_the_weights():
     assert all(torch.equal(before[k], after[k]) for k in before)
 
 
-def test_wandb_offline_writes_its_run_files(tmp_path, monkeypatch):
+@pytest.fixture
+def offline_wandb(monkeypatch):
+    """The wandb logger's config, offline, with no account."""
     pytest.importorskip("wandb")
-    from ur10rl.cli.train import _logger
-
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
-    cfg = composed(["logger=wandb"])
-    tracker = _logger(cfg, tmp_path)
+    return composed(["logger=wandb"])
+
+
+def test_wandb_offline_writes_its_run_files(tmp_path, offline_wandb):
+    from ur10rl.cli.train import _logger
+
+    tracker = _logger(offline_wandb, tmp_path)
     tracker.log_scalar("success_rate", 0.5, step=1)
     tracker.experiment.finish()
     assert list(tmp_path.rglob("*.wandb")), list(tmp_path.rglob("*"))
@@ -204,13 +209,10 @@ def test_a_resumed_run_continues_the_same_mlflow_run(tmp_path, monkeypatch):
     fresh.close()
 
 
-def test_a_resumed_run_continues_the_same_wandb_run(tmp_path, monkeypatch):
-    pytest.importorskip("wandb")
+def test_a_resumed_run_continues_the_same_wandb_run(tmp_path, offline_wandb):
     from ur10rl.cli.train import _logger, tracking_ids
 
-    monkeypatch.setenv("WANDB_MODE", "offline")
-    monkeypatch.delenv("WANDB_API_KEY", raising=False)
-    cfg = composed(["logger=wandb"])
+    cfg = offline_wandb
     first = _logger(cfg, tmp_path)
     first.log_metrics({"success_rate": 0.5}, step=1)
     ids = tracking_ids(first)
