@@ -113,6 +113,7 @@ def test_every_goal_reachable_returns_is_in_the_cell_at_the_target_and_admissibl
     assert not bool(r.ok[-1]) and bool(torch.isnan(r.q[-1]).all())
     assert 0 < int((~r.ok).sum()) - 1 < 64 and bool(torch.isnan(r.q[~r.ok]).all())
     q, start = r.q[r.ok], q0[r.ok]
+    assert torch.equal(r.cell, cells.index(q0))  # the start cell it reports
     assert bool(cells.same(q, start).all())
     fk = kin.forward(q)[..., :3, 3]
     assert float((fk - target[r.ok]).norm(dim=-1).max()) < 1e-9

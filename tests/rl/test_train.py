@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -69,6 +70,8 @@ def test_smoke_run_end_to_end_and_resume(tmp_path):
         assert (run / name).is_file(), name
     assert (run / "metrics" / "scalars" / "success_rate.csv").is_file()
     assert (run / "metrics" / "scalars" / "held_out" / "success_rate.csv").is_file()
+    doc = json.loads((run / "eval.json").read_text())  # ur10rl-eval's document and the curriculum
+    assert doc["methods"]["policy"]["episodes"] == 16 and isinstance(doc["curriculum"], list)
     hp = (run / "metrics" / "texts" / "hparams0.txt").read_text()  # the resolved config, once
     assert "algo.frames_per_batch: 2048" in hp and "task.weights.stop: -50.0" in hp
     assert 0.0 <= result["success_rate"] <= 1.0 and result["episodes"] == 16

@@ -13,7 +13,6 @@ held-out success rate.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import shutil
@@ -239,10 +238,8 @@ def _held_out(cfg: TrainConfig, out: Path, curriculum: list[dict]) -> dict[str, 
         checkpoint=str(out / "checkpoint.pt"), episodes=cfg.eval_episodes, seed=cfg.eval_seed, baselines=[],
         plots=False, trajectories=False,
     )  # fmt: skip
-    doc = evaluate(job, out)
+    doc = evaluate(job, out, extra={"curriculum": curriculum})
     log.info("held-out evaluation (ur10rl-eval checkpoint=%s):\n%s", out, doc["table"])
-    doc["curriculum"] = curriculum
-    (out / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
     return doc["methods"]["policy"]
 
 

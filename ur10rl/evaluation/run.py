@@ -131,13 +131,13 @@ def _reachable_pairs(cfg: EvalConfig, subject: Subject, kin64, starts, targets):
         HeldOutError: no pair is reachable (nothing would be evaluated).
     """
     from ur10rl.evaluation.episodes import HeldOutError
-    from ur10rl.kinematics.cells import SingularityCells, reachable
+    from ur10rl.kinematics.cells import reachable
 
     if cfg.preset is not None:
         return starts, targets, None
     em = subject.safety.emergency
-    ok = reachable(kin64, starts, targets, min_mu=em.mu_critical, max_kappa=em.kappa_critical).ok
-    cells = SingularityCells(kin64.model).index(starts.to(kin64.dtype))
+    reach = reachable(kin64, starts, targets, min_mu=em.mu_critical, max_kappa=em.kappa_critical)
+    ok, cells = reach.ok, reach.cell
     rows = [
         {"row": i, "target": targets[i].tolist(), "start_cell": cells[i].tolist()}
         for i in (~ok).nonzero().flatten().tolist()
@@ -217,8 +217,9 @@ def _demo_line(r: dict[str, Any]) -> str:
     )
 
 
-def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
+def evaluate(cfg: EvalConfig, out: str | Path, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run every method on the same held-out pairs; write eval.json, npz datasets and plots into ``out``.
+    ``extra``: more top-level keys for eval.json (``make train`` adds its curriculum's stage changes).
 
     Returns:
         The eval.json document (``methods`` maps a method to its summary; ``table`` is the printed text).
@@ -257,6 +258,7 @@ def evaluate(cfg: EvalConfig, out: str | Path) -> dict[str, Any]:
                 f"\nnote: {unreachable['count']} of {unreachable['pairs']} pairs not run: the target is "
                 "unreachable from the start's cell (eval.json: held_out.unreachable_from_start_cell)"
             )
+    doc |= extra or {}
     (out / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
     if runs.aborted is not None:
         raise EvaluationAborted(f"evaluation aborted: {runs.aborted['reason']}", doc)

@@ -82,11 +82,13 @@ class SingularityCells:
 
 
 class Reach(NamedTuple):
-    """``reachable``'s answer per pair: ``ok`` (B,) bool, and ``q`` (B, 6) rad, the goal configuration
-    in the start's cell with the largest mu (NaN where none was found)."""
+    """``reachable``'s answer per pair: ``ok`` (B,) bool, ``q`` (B, 6) rad, the goal configuration in
+    the start's cell with the largest mu (NaN where none was found), and ``cell`` (B, 3) int64, the
+    start's cell (``SingularityCells.index``)."""
 
     ok: Tensor
     q: Tensor
+    cell: Tensor
 
 
 def _into_cell(cells: SingularityCells, q: Tensor, want: Tensor) -> Tensor:
@@ -149,11 +151,12 @@ def reachable(
     a = torch.arange(grid, dtype=torch.float64) * step - _PI + step / 2
     q5, phi = (x.reshape(-1) for x in torch.meshgrid(a, a, indexing="ij"))
     lo, hi = kin.q_min.double(), kin.q_max.double()
-    ok_all, q_all = [], []
+    ok_all, q_all, cell_all = [], [], []
     for s in range(0, q_start.shape[0], rows):
         start, pos = q_start[s : s + rows].double(), target[s : s + rows].double()
         sol = ik_position(kin, pos, q5, phi)
-        want = cells.index(start).unsqueeze(1).expand(*sol.q.shape[:-1], 3)
+        cell = cells.index(start)
+        want = cell.unsqueeze(1).expand(*sol.q.shape[:-1], 3)
         q = _into_cell(cells, sol.q, want)
         good = sol.valid & torch.isfinite(q).all(-1) & ((q >= lo) & (q <= hi)).all(-1)
         score = torch.full(good.shape, -1.0, dtype=torch.float64)
@@ -162,11 +165,13 @@ def reachable(
             cand = q[idx].to(kin.dtype)
             mu, kappa, _ = kin.module.metrics(cand)
             fine = (mu >= min_mu) & (kappa <= max_kappa)
-            fine &= ~capsules.collides(cand, clearance)
+            near = fine.nonzero().squeeze(-1)  # the capsules only where the metrics pass
+            fine[near] = ~capsules.collides(cand[near], clearance)
             score[idx] = torch.where(fine, mu.double(), torch.full_like(mu.double(), -1.0))
         best = score.argmax(-1)
         pick = q[torch.arange(q.shape[0]), best]
         found = score.amax(-1) >= 0.0
         ok_all.append(found)
+        cell_all.append(cell)
         q_all.append(torch.where(found.unsqueeze(-1), pick, torch.nan))
-    return Reach(torch.cat(ok_all), torch.cat(q_all).to(kin.dtype))
+    return Reach(torch.cat(ok_all), torch.cat(q_all).to(kin.dtype), torch.cat(cell_all))
