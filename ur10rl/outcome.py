@@ -21,6 +21,9 @@ class Outcome(IntEnum):
     NO_PLAN = 5  # the classical planner found no IK goal
     ABORTED = 6  # a robot backend lost the controller (link lost or stale, control program gone, Ctrl-C)
     LIMIT_PINNED = 7  # timed out with a joint held at its position limit (``metrics.PIN_BAND_RAD``)
+    UNREACHABLE = (
+        8  # refused before any motion: no admissible configuration of the start's cell reaches the target
+    )
 
     @property
     def label(self) -> str:

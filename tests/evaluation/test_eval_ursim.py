@@ -293,7 +293,8 @@ def test_a_protective_stop_is_unlocked_or_ends_the_evaluation(unlock, tmp_path):
         return StepCommand(qd, qd, torch.zeros(1, dtype=torch.long), torch.zeros(1, dtype=torch.bool))
 
     ready = torch.tensor(robot.kin.model.poses["ready"], dtype=torch.float64)
-    starts, targets = ready.expand(2, 6).clone(), torch.tensor([[0.0, 0.0, 2.0]] * 2)  # never reached
+    above = robot.kin.forward(ready)[:3, 3] + torch.tensor([0.0, 0.0, 0.1], dtype=torch.float64)
+    starts, targets = ready.expand(2, 6).clone(), above.expand(2, 3).clone()  # turning q1 never reaches it
     if unlock:
         rollout = runner.run(controller, starts, targets, name="policy")
         assert rollout.outcome.tolist() == [int(Outcome.PROTECTIVE_STOP)] * 2 and robot.unlocks == 2

@@ -145,3 +145,67 @@ def test_reachable_names_bad_input():
         reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0)
     with pytest.raises(ValueError, match="q_start"):
         reachable(kin, q0[:, :5], target, min_mu=0.01, max_kappa=100.0)
+
+
+@pytest.fixture(scope="module")
+def nearest_case():
+    """Pairs of the first sampler that ``reachable`` says no to, a few it says yes to, and their answers."""
+    from ur10rl.kinematics.cells import nearest_reachable, reachable
+
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    q0, target = _pairs("ur10", 256, in_cell=False)
+    ok = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0).ok
+    pick = torch.cat([(~ok).nonzero().flatten()[:8], ok.nonzero().flatten()[:4]])
+    q0, target = q0[pick], target[pick]
+    near = nearest_reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, clearance=0.005)
+    return kin, q0, target, near
+
+
+def test_the_nearest_reachable_point_is_admissible_in_the_start_cell_and_the_target_where_reachable(
+    nearest_case,
+):
+    from ur10rl.kinematics.cells import nearest_reachable
+    from ur10rl.kinematics.collision import CapsuleCollision
+
+    kin, q0, target, near = nearest_case
+    no, yes = ~near.reach.ok, near.reach.ok
+    assert int(no.sum()) == 8 and int(yes.sum()) == 4
+    assert torch.equal(near.point[yes], target[yes]) and bool((near.distance[yes] == 0).all())
+    assert bool((near.distance[no] > 0.0).all())
+    q = near.q
+    assert bool(SingularityCells(kin.model).same(q, q0).all())
+    assert float((kin.position(q) - near.point).norm(dim=-1).max()) < 1e-9  # the point is q's FK
+    assert bool(((q >= kin.q_min) & (q <= kin.q_max)).all())
+    mu, kappa, _ = kin.metrics(q)
+    assert bool((mu >= 0.01).all()) and bool((kappa <= 100.0).all())
+    assert bool((CapsuleCollision(kin.model).to(torch.float64).clearance(q) >= 0.005).all())
+    torch.testing.assert_close((near.point - target).norm(dim=-1), near.distance)
+    again = nearest_reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0, clearance=0.005)
+    assert torch.equal(again.point, near.point)  # deterministic for a seed
+    line = near.describe(int(no.nonzero()[0]))
+    assert "unreachable from the start's singularity-free cell" in line and "nearest reachable point" in line
+
+
+def test_no_admissible_configuration_of_the_cell_is_nearer_than_the_point_found(nearest_case):
+    """The claim itself, against an independent draw: 2^17 configurations of each start's cell with
+    other seeds, kept where admissible; none may be nearer the target than the answer (1 cm slack:
+    the answer is sampled too, ``nearest_reachable``'s docstring)."""
+    from ur10rl.kinematics.cells import nearest_reachable
+
+    kin, q0, target, near = nearest_case
+    no = ~near.reach.ok
+    other = nearest_reachable(
+        kin, q0[no], target[no], min_mu=0.01, max_kappa=100.0, clearance=0.005, samples=1 << 17,
+        local=1, seed=7, reference=True,
+    )  # fmt: skip
+    assert bool((near.distance[no] <= other.distance + 0.01).all()), near.distance[no] - other.distance
+
+
+def test_nearest_reachable_names_bad_input():
+    from ur10rl.kinematics.cells import nearest_reachable
+
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    with pytest.raises(ValueError, match="q_start"):
+        nearest_reachable(
+            kin, torch.zeros(1, 5), torch.zeros(1, 3), min_mu=0.01, max_kappa=100.0, reference=True
+        )

@@ -164,7 +164,7 @@ def test_the_measured_state_in_algorithm_5s_stop_region_stops_at_once():
     robot = FakeRobot()
     robot.q[2] = 0.08  # elbow near stretched (s3 = 0)
     result = run_episode(robot, constant([0.0, 0.0, -0.6, 0.0, 0.0, 0.0]), _target(robot), dt=0.05,
-                         safety_filter=None, timeout_s=5.0)  # fmt: skip
+                         safety_filter=None, timeout_s=5.0, unreachable="allow")  # fmt: skip
     assert result.outcome == Outcome.EMERGENCY_STOP and "measured state" in result.reason
     assert robot.halted is not None and robot.sent[-1][0] == "stop"
     assert min(s.cycle_mu_min for s in result.steps) < 0.01  # recorded every controller cycle
@@ -241,3 +241,53 @@ def test_a_robot_that_cannot_be_read_after_the_stop_keeps_the_last_step(caplog):
     assert (result.outcome, result.reason) == (Outcome.ABORTED, "RTDE connection lost")
     assert result.final_tcp == result.steps[-1].tcp and result.final_q is None
     assert robot.sent[-1][0] == "stop" and "could not read the robot" in caplog.text
+
+
+@pytest.fixture(scope="module")
+def other_cell_pair():
+    """A start of the first sampler and a target that only another singularity-free cell reaches."""
+    from ur10rl.envs import make_env
+    from ur10rl.kinematics.cells import reachable
+
+    env = make_env("kinematic", num_envs=64, seed=12345, task_overrides={"targets_in_start_cell": False})
+    env.reset()
+    q0, target = env.q.double(), env.target.double()
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    ok = reachable(kin, q0, target, min_mu=0.01, max_kappa=100.0).ok
+    i = int((~ok).nonzero()[0])
+    return q0[i].numpy(), target[i].numpy()
+
+
+def test_a_target_the_start_cell_does_not_reach_is_refused_before_any_motion(other_cell_pair):
+    q0, target = other_cell_pair
+    robot = FakeRobot(q0=q0)
+    result = run_episode(robot, DLSPolicy(), target, dt=0.05)
+    assert result.outcome == Outcome.UNREACHABLE and result.steps == []
+    assert [kind for kind, _ in robot.sent if kind != "stop"] == []  # nothing moved
+    xyz = ", ".join(f"{x:.3f}" for x in target)
+    assert f"target ({xyz}) m is unreachable from the start's singularity-free cell" in result.reason
+    assert "the nearest reachable point is (" in result.reason and "\n" not in result.reason
+    started = run_episode(FakeRobot(q0=q0), DLSPolicy(), target, dt=0.05, start=q0 + 0.0)
+    assert started.outcome == Outcome.UNREACHABLE  # the start given is checked, before the move to it
+
+
+def test_unreachable_nearest_goes_to_the_nearest_reachable_point():
+    robot = FakeRobot()
+    target = _target(robot, (0.0, 0.0, 0.8))  # straight up, out of reach
+    result = run_episode(robot, DLSPolicy(), target, dt=0.05, unreachable="nearest")
+    assert result.requested_target == pytest.approx(target.tolist())
+    point = np.asarray(result.target)
+    assert 0.05 < np.linalg.norm(point - target) < 0.5
+    assert result.outcome == Outcome.SUCCESS, result.reason
+    assert np.linalg.norm(np.asarray(result.final_tcp[:3]) - point) <= 0.02
+    assert min(s.cycle_mu_min for s in result.steps) >= 0.01  # the arm never went near det J = 0
+
+
+def test_unreachable_allow_skips_the_check_and_a_bad_choice_is_named(other_cell_pair):
+    q0, target = other_cell_pair
+    result = run_episode(
+        FakeRobot(q0=q0), constant([0.0] * 6), target, dt=0.05, timeout_s=0.2, unreachable="allow"
+    )
+    assert result.outcome == Outcome.TIMEOUT
+    with pytest.raises(ValueError, match="unreachable must be one of"):
+        run_episode(FakeRobot(), DLSPolicy(), _target(FakeRobot()), dt=0.05, unreachable="maybe")

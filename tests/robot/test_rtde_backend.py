@@ -85,6 +85,7 @@ def test_monitor_stops_an_arm_driven_into_a_singularity(ursim):
                 timeout_s=30.0,
                 monitor=monitor,
                 safety_filter=None,
+                unreachable="allow",  # out of reach on purpose: the motion, not the target, is tested
             )
         assert result.outcome == Outcome.EMERGENCY_STOP, result.reason
         # the monitor (Algorithm 5 with kappa, 10-20 Hz) or run_episode's own check of every

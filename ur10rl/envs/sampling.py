@@ -116,23 +116,11 @@ class ReachSampler:
         return torch.cat([q1.unsqueeze(-1), q[..., 1:]], -1)
 
     def _in_cells(self, cell: Tensor, generator: torch.Generator) -> Tensor:
-        """One configuration (M, 6) per cell index (M, 3), uniform over the cell near its centre.
-
-        q3 and q5 are uniform over their half-turns (within the limits), q2 uniform over a window
-        of pi + 2 x ``_SHOULDER_MARGIN`` about the shoulder band's centre for that q3 (wide enough
-        for the band of every configuration Algorithm 5 calls NORMAL), q1, q4, q6 over their
-        limits. A draw outside its cell or the limits is the caller's to reject.
-        """
-        kin, m = self.kin, cell.shape[0]
-        u = torch.rand(m, 6, generator=generator, dtype=kin.dtype, device=kin.device)
-        q = kin.q_min + u * (kin.q_max - kin.q_min)
-        for col, half_turn in ((2, cell[:, 0]), (4, cell[:, 1])):
-            lo = torch.clamp(half_turn.to(kin.dtype) * torch.pi, min=kin.q_min[col])
-            hi = torch.clamp((half_turn + 1).to(kin.dtype) * torch.pi, max=kin.q_max[col])
-            q[:, col] = lo + u[:, col] * (hi - lo)
-        width = torch.pi + 2 * _SHOULDER_MARGIN
-        q[:, 1] = self.cells.shoulder_centre(q[:, 2], cell[:, 2]) + (u[:, 1] - 0.5) * width
-        return q
+        """One configuration (M, 6) per cell index (M, 3), uniform over the cell near its centre
+        (``SingularityCells.draw``); a draw outside its cell or the limits is the caller's to reject."""
+        kin = self.kin
+        u = torch.rand(cell.shape[0], 6, generator=generator, dtype=kin.dtype, device=kin.device)
+        return self.cells.draw(cell, u, kin.q_min, kin.q_max, _SHOULDER_MARGIN)
 
     def configurations(self, n: int, generator: torch.Generator) -> tuple[Tensor, Tensor]:
         """n valid configurations (n, 6) and their TCP positions (n, 3)."""

@@ -124,22 +124,33 @@ def _controllers(
 def _reachable_pairs(cfg: EvalConfig, subject: Subject, kin64, starts, targets):
     """The pairs whose target position some admissible configuration of the start's cell reaches
     (``cells.reachable``: within the limits, Algorithm 5 NORMAL or WARNING at rest, free of contact),
-    and the report of the others (row, target, the start's cell), which are not run: no safe controller
-    reaches them. The paper's demo preset is run as it is (it reports its reachability itself).
+    and the report of the others (row, target, the start's cell, the nearest reachable point and its
+    distance: ``safety.targets.check_targets``), which are not run: no safe controller reaches them.
+    The paper's demo preset is run as it is (it reports its reachability itself).
 
     Raises:
         HeldOutError: no pair is reachable (nothing would be evaluated).
     """
     from ur10rl.evaluation.episodes import HeldOutError
-    from ur10rl.kinematics.cells import reachable
+    from ur10rl.safety import EmergencyThresholds
+    from ur10rl.safety.targets import check_targets
 
     if cfg.preset is not None:
         return starts, targets, None
-    em = subject.safety.emergency
-    reach = reachable(kin64, starts, targets, min_mu=em.mu_critical, max_kappa=em.kappa_critical)
-    ok, cells = reach.ok, reach.cell
+    th, clearance = (
+        EmergencyThresholds.from_config(subject.safety.emergency),
+        subject.safety.filter.braking.clearance,
+    )
+    near = check_targets(kin64, starts, targets, th, clearance)
+    ok, cells = near.reach.ok, near.reach.cell
     rows = [
-        {"row": i, "target": targets[i].tolist(), "start_cell": cells[i].tolist()}
+        {
+            "row": i,
+            "target": targets[i].tolist(),
+            "start_cell": cells[i].tolist(),
+            "nearest_reachable": near.point[i].tolist(),
+            "distance_m": float(near.distance[i]),
+        }
         for i in (~ok).nonzero().flatten().tolist()
     ]
     report = {

@@ -39,7 +39,7 @@ from ur10rl.kinematics.model import RobotModel
 if TYPE_CHECKING:
     from ur10rl.kinematics.chain import Kinematics
 
-__all__ = ["Reach", "SingularityCells", "reachable"]
+__all__ = ["Nearest", "Reach", "SingularityCells", "nearest_reachable", "reachable"]
 
 _PI = math.pi
 
@@ -80,6 +80,25 @@ class SingularityCells:
         """q2 (rad) at the centre of shoulder band j for elbow angle q3 (theta = j pi)."""
         return j.to(q3.dtype) * _PI - self.band_phase(q3)
 
+    def draw(
+        self, cell: Tensor, u: Tensor, q_min: Tensor, q_max: Tensor, shoulder_margin: float = 0.6
+    ) -> Tensor:
+        """Configurations (M, 6) rad near cells ``cell`` (M, 3), from uniform draws ``u`` (M, 6) in [0, 1).
+
+        q3 and q5 are uniform over their half-turns (within the limits ``q_min`` / ``q_max``), q2
+        uniform over a window of pi + 2 ``shoulder_margin`` rad about the shoulder band's centre for
+        that q3 (wide enough for the band of every configuration Algorithm 5 calls NORMAL), q1, q4, q6
+        over their limits. A draw outside its cell or the limits is the caller's to reject.
+        """
+        q = q_min + u * (q_max - q_min)
+        for col, half_turn in ((2, cell[:, 0]), (4, cell[:, 1])):
+            lo = torch.clamp(half_turn.to(q.dtype) * _PI, min=q_min[col])
+            hi = torch.clamp((half_turn + 1).to(q.dtype) * _PI, max=q_max[col])
+            q[:, col] = lo + u[:, col] * (hi - lo)
+        width = _PI + 2 * shoulder_margin
+        q[:, 1] = self.shoulder_centre(q[:, 2], cell[:, 2]) + (u[:, 1] - 0.5) * width
+        return q
+
 
 class Reach(NamedTuple):
     """``reachable``'s answer per pair: ``ok`` (B,) bool, ``q`` (B, 6) rad, the goal configuration in
@@ -103,6 +122,35 @@ def _into_cell(cells: SingularityCells, q: Tensor, want: Tensor) -> Tensor:
     shift[..., 2] = d[..., 0].to(q.dtype) * _PI
     shift[..., 4] = d[..., 1].to(q.dtype) * _PI
     return torch.where(even, q + shift, torch.nan)
+
+
+def _check_pairs(q_start: Tensor, target: Tensor) -> None:
+    if q_start.shape[-1:] != (6,) or target.shape[-1:] != (3,) or q_start.shape[0] != target.shape[0]:
+        raise ValueError(
+            f"reachable needs q_start (B, 6) and target (B, 3), got {q_start.shape}, {target.shape}"
+        )
+    bad = ~(torch.isfinite(q_start).all(-1) & torch.isfinite(target).all(-1))
+    if bool(bad.any()):
+        raise ValueError(
+            f"reachable: non-finite start or target in rows {bad.nonzero().flatten().tolist()[:10]}"
+        )
+
+
+def _capsules(kin):
+    from ur10rl.kinematics.collision import CapsuleCollision
+
+    return CapsuleCollision(kin.model).to(kin.dtype)
+
+
+def _admissible(kin, capsules, q: Tensor, min_mu: float, max_kappa: float, clearance: float):
+    """(fine, mu) for configurations q (M, 6): mu >= min_mu, kappa <= max_kappa and no capsule contact
+    within ``clearance`` (checked only where the metrics pass)."""
+    mu, kappa, _ = kin.module.metrics(q)
+    fine = (mu >= min_mu) & (kappa <= max_kappa)
+    near = fine.nonzero().squeeze(-1)
+    if near.numel():
+        fine[near] = ~capsules.collides(q[near], clearance)
+    return fine, mu
 
 
 def reachable(
@@ -134,19 +182,10 @@ def reachable(
     Returns:
         ``Reach`` (ok, q): deterministic (no random draw).
     """
-    from ur10rl.kinematics.collision import CapsuleCollision
     from ur10rl.kinematics.ik.analytic import ik_position
 
-    if q_start.shape[-1:] != (6,) or target.shape[-1:] != (3,) or q_start.shape[0] != target.shape[0]:
-        raise ValueError(
-            f"reachable needs q_start (B, 6) and target (B, 3), got {q_start.shape}, {target.shape}"
-        )
-    bad = ~(torch.isfinite(q_start).all(-1) & torch.isfinite(target).all(-1))
-    if bool(bad.any()):
-        raise ValueError(
-            f"reachable: non-finite start or target in rows {bad.nonzero().flatten().tolist()[:10]}"
-        )
-    cells, capsules = SingularityCells(kin.model), CapsuleCollision(kin.model).to(kin.dtype)
+    _check_pairs(q_start, target)
+    cells, capsules = SingularityCells(kin.model), _capsules(kin)
     step = 2 * _PI / grid
     a = torch.arange(grid, dtype=torch.float64) * step - _PI + step / 2
     q5, phi = (x.reshape(-1) for x in torch.meshgrid(a, a, indexing="ij"))
@@ -162,11 +201,7 @@ def reachable(
         score = torch.full(good.shape, -1.0, dtype=torch.float64)
         idx = good.nonzero(as_tuple=True)
         if idx[0].numel():
-            cand = q[idx].to(kin.dtype)
-            mu, kappa, _ = kin.module.metrics(cand)
-            fine = (mu >= min_mu) & (kappa <= max_kappa)
-            near = fine.nonzero().squeeze(-1)  # the capsules only where the metrics pass
-            fine[near] = ~capsules.collides(cand[near], clearance)
+            fine, mu = _admissible(kin, capsules, q[idx].to(kin.dtype), min_mu, max_kappa, clearance)
             score[idx] = torch.where(fine, mu.double(), torch.full_like(mu.double(), -1.0))
         best = score.argmax(-1)
         pick = q[torch.arange(q.shape[0]), best]
@@ -175,3 +210,169 @@ def reachable(
         cell_all.append(cell)
         q_all.append(torch.where(found.unsqueeze(-1), pick, torch.nan))
     return Reach(torch.cat(ok_all), torch.cat(q_all).to(kin.dtype), torch.cat(cell_all))
+
+
+class Nearest(NamedTuple):
+    """``nearest_reachable``'s answer per pair: ``point`` (B, 3) m, the target where it is reachable,
+    else the nearest position found that some admissible configuration of the start's cell reaches;
+    ``distance`` (B,) m from the target to it (0 where reachable); ``q`` (B, 6) rad, that
+    configuration; ``reach``, ``reachable``'s verdict on the target itself; ``target`` (B, 3) m."""
+
+    point: Tensor
+    distance: Tensor
+    q: Tensor
+    reach: Reach
+    target: Tensor
+
+    def describe(self, i: int) -> str:
+        """One line on pair ``i``: reachable, or why not and the nearest reachable point."""
+        xyz = lambda v: "(" + ", ".join(f"{float(x):.3f}" for x in v) + ") m"  # noqa: E731
+        if bool(self.reach.ok[i]):
+            return f"target {xyz(self.target[i])} is reachable from the start's singularity-free cell"
+        e, w, j = self.reach.cell[i].tolist()
+        return (
+            f"target {xyz(self.target[i])} is unreachable from the start's singularity-free cell (elbow "
+            f"half-turn {e}, wrist-2 half-turn {w}, shoulder band {j}): reaching it means passing det J = 0, "
+            f"where Algorithm 5 stops the arm; the nearest reachable point is {xyz(self.point[i])}, "
+            f"{float(self.distance[i]):.3f} m away"
+        )
+
+
+_REFERENCE_TOL = 1.0e-3  # m: the sampled reference calls a target reachable within this
+_SHRINK = (0.5, 0.2, 0.08, 0.03, 0.01)  # local search rounds: spread / the distance still to go
+
+
+def _cloud(kin, capsules, cells: SingularityCells, cell: Tensor, samples: int, seed: int, admit: dict):
+    """Admissible configurations (M, 6) of cell ``cell`` (3,) at q1 = 0 and their tool0 radius from
+    the base axis and height (M, 2) m: ``samples`` seeded draws (``SingularityCells.draw``), kept
+    where they lie in the cell and the limits and pass ``_admissible``."""
+    gen = torch.Generator().manual_seed(seed)
+    u = torch.rand(samples, 6, generator=gen, dtype=torch.float64)
+    lo, hi = kin.q_min.double(), kin.q_max.double()
+    q = cells.draw(cell.expand(samples, 3), u, lo, hi)
+    q[:, 0] = 0.0
+    q = q[(cells.index(q) == cell).all(-1) & ((q >= lo) & (q <= hi)).all(-1)]
+    fine, _ = _admissible(kin, capsules, q.to(kin.dtype), **admit)
+    q = q[fine]
+    return q, _rz(kin, q)
+
+
+def _rz(kin, q: Tensor) -> Tensor:
+    """tool0's distance from the base axis and height (..., 2) m for q (..., 6)."""
+    p = kin.position(q.to(kin.dtype)).double()
+    return torch.stack([p[..., :2].norm(dim=-1), p[..., 2]], -1)
+
+
+def _refine(kin, capsules, cells, cell, q, t_rz, m: int, spread: Tensor, gen, admit: dict):
+    """One round of local search about each row's configuration q (K, 6): ``m`` perturbations of
+    q2..q5 with standard deviation ``spread`` (K,) rad, kept like ``_cloud``'s; per row the one
+    nearest to ``t_rz`` (K, 2) in (radius, height), or q where none is nearer."""
+    lo, hi = kin.q_min.double(), kin.q_max.double()
+    noise = torch.randn(q.shape[0], m, 6, generator=gen, dtype=torch.float64)
+    noise[..., 0] = noise[..., 5] = 0.0
+    cand = (q.unsqueeze(1) + spread[:, None, None] * noise).reshape(-1, 6)
+    keep = (cells.index(cand) == cell).all(-1) & ((cand >= lo) & (cand <= hi)).all(-1)
+    keep[keep.clone()], _ = _admissible(kin, capsules, cand[keep].to(kin.dtype), **admit)
+    d = (_rz(kin, cand) - t_rz.repeat_interleave(m, 0)).norm(dim=-1)
+    near, at = torch.where(keep, d, torch.inf).reshape(-1, m).min(-1)
+    better = near < (_rz(kin, q) - t_rz).norm(dim=-1)
+    return torch.where(better.unsqueeze(-1), cand.reshape(-1, m, 6)[torch.arange(q.shape[0]), at], q)
+
+
+def _bisect(kin, q_start, t, point, q, rows, steps: int, grid: int, admit: dict) -> None:
+    """Bisect each segment from target ``t`` (K, 3) (unreachable) to ``point[rows]`` (reachable, its
+    configuration in ``q[rows]``) ``steps`` times with ``reachable``; ``point`` and ``q`` updated in place
+    to the nearest end found reachable."""
+    far = point[rows].clone()
+    lo = torch.zeros(rows.numel(), dtype=torch.float64)
+    hi = torch.ones(rows.numel(), dtype=torch.float64)
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        r = reachable(kin, q_start, (t + mid.unsqueeze(-1) * (far - t)).to(kin.dtype), grid=grid, **admit)
+        hi, lo = torch.where(r.ok, mid, hi), torch.where(r.ok, lo, mid)
+        q[rows[r.ok]] = r.q[r.ok].double()
+    point[rows] = t + hi.unsqueeze(-1) * (far - t)
+
+
+def nearest_reachable(
+    kin: Kinematics,
+    q_start: Tensor,
+    target: Tensor,
+    *,
+    min_mu: float,
+    max_kappa: float,
+    clearance: float = 0.0,
+    grid: int = 24,
+    samples: int = 65536,
+    local: int = 2048,
+    steps: int = 10,
+    seed: int = 0,
+    reference: bool = False,
+) -> Nearest:
+    """The nearest position to ``target`` that the singularity-free cell of ``q_start`` reaches.
+
+    Where ``reachable`` says yes, the target itself. Elsewhere: turning q1 moves tool0 about the
+    base axis and changes neither the cell nor the metrics nor the contacts, so the positions a cell
+    reaches are a solid of revolution and the nearest one lies in the target's half-plane (its
+    azimuth). A seeded cloud of ``samples`` admissible configurations of the cell (q1 = 0) gives the
+    nearest (radius, height) point; rounds of local search about it (``local`` perturbations of
+    q2..q5 each, the spread shrinking from half the distance to 1 % of it) move it closer. Every
+    answer is an admissible configuration of the cell (limits, metrics, capsules), returned in ``q``
+    with the point as its FK, turned to the target's azimuth. A sampled method: the distance is an
+    upper bound of the true one, within millimetres of a 16x denser cloud
+    (tests/kinematics/test_cells.py measures it).
+
+    Args:
+        kin, q_start (B, 6) rad, target (B, 3) m (Base frame), min_mu, max_kappa, clearance, grid:
+            as ``reachable``.
+        samples: the cloud's draws per cell; local: draws per row and round; steps: bisection
+            steps from the target to the point the search found (each a ``reachable`` call); seed:
+            the draws' (deterministic for a seed).
+        reference: the sampled search alone on every pair, with no ``reachable`` call: the
+            exhaustive sampled reference ``reachable`` is compared with (``reach.ok``: the search
+            came within 1 mm of the target).
+
+    Raises:
+        ValueError: a base joint that does not turn a full turn (the solid of revolution), or a cell
+            where no admissible configuration was drawn.
+    """
+    if kin.q_max[0] - kin.q_min[0] < 2 * _PI:
+        raise ValueError("nearest_reachable needs a base joint (q1) that turns a full turn")
+    admit = {"min_mu": min_mu, "max_kappa": max_kappa, "clearance": clearance}
+    cells, capsules = SingularityCells(kin.model), _capsules(kin)
+    if reference:
+        _check_pairs(q_start, target)
+        n = q_start.shape[0]
+        reach = Reach(torch.zeros(n, dtype=torch.bool), torch.full((n, 6), torch.nan), cells.index(q_start))
+    else:
+        reach = reachable(kin, q_start, target, grid=grid, **admit)
+    target = target.double()
+    point, q = target.clone(), reach.q.double().clone()
+    rows = (~reach.ok).nonzero().flatten()
+    if rows.numel() == 0:
+        zero = torch.zeros_like(point[:, 0]).to(kin.dtype)
+        return Nearest(point.to(kin.dtype), zero, reach.q, reach, target.to(kin.dtype))
+    for cell in reach.cell[rows].unique(dim=0):
+        mine = rows[(reach.cell[rows] == cell).all(-1)]
+        cq, rz = _cloud(kin, capsules, cells, cell, samples, seed, admit)
+        if cq.shape[0] == 0:
+            raise ValueError(f"nearest_reachable: no admissible configuration found in cell {cell.tolist()}")
+        t = target[mine]
+        azimuth = torch.atan2(t[:, 1], t[:, 0])
+        t_rz = torch.stack([t[:, :2].norm(dim=-1), t[:, 2]], -1)
+        best = cq[torch.cdist(t_rz, rz).argmin(-1)]
+        gen = torch.Generator().manual_seed(seed + 1)
+        for shrink in _SHRINK:
+            spread = ((_rz(kin, best) - t_rz).norm(dim=-1) * shrink).clamp_min(1e-4)
+            best = _refine(kin, capsules, cells, cell, best, t_rz, local, spread, gen, admit)
+        p0 = kin.position(best.to(kin.dtype)).double()  # q1 = 0: tool0 at the azimuth of p0
+        best[:, 0] = torch.remainder(azimuth - torch.atan2(p0[:, 1], p0[:, 0]) + _PI, 2 * _PI) - _PI
+        q[mine] = best
+        point[mine] = kin.position(best.to(kin.dtype)).double()
+    if reference:
+        distance = (point - target).norm(dim=-1)
+        reach = Reach(distance <= _REFERENCE_TOL, q.to(kin.dtype), reach.cell)
+    else:
+        _bisect(kin, q_start[rows], target[rows], point, q, rows, steps, grid, admit)
+    distance = (point - target).norm(dim=-1)
+    return Nearest(point.to(kin.dtype), distance.to(kin.dtype), q.to(kin.dtype), reach, target.to(kin.dtype))

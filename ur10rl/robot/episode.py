@@ -23,7 +23,8 @@ next step. A policy is one of:
 Outcomes (``ur10rl.outcome.Outcome``, the type every runner shares): ``SUCCESS`` (TCP, from the robot's
 own ``actual_TCP_pose``, within ``tolerance`` of the target), ``TIMEOUT``, ``EMERGENCY_STOP`` (the
 monitor, the filter, bad joint data, a non-finite command), ``PROTECTIVE_STOP`` (the controller is in
-a protective stop) and ``ABORTED`` (link lost or stale, control program gone, Ctrl-C). The robot is
+a protective stop), ``ABORTED`` (link lost or stale, control program gone, Ctrl-C) and ``UNREACHABLE``
+(refused before any motion: the start's singularity-free cell does not reach the target). The robot is
 stopped on every exit path. Ctrl-C raises ``EpisodeInterrupted`` (a KeyboardInterrupt carrying the
 partial result) after the stop.
 
@@ -46,7 +47,8 @@ from ur10rl.kinematics import load_kinematics
 from ur10rl.outcome import Outcome
 from ur10rl.robot.base import Robot, RobotConnectionError, RobotState
 from ur10rl.robot.monitor import SafetyMonitor, validate_state
-from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency_response
+from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency_response, load_safety_config
+from ur10rl.safety.targets import check_targets
 
 __all__ = [
     "EpisodeInterrupted",
@@ -63,6 +65,7 @@ log = logging.getLogger("ur10rl.robot.episode")
 Policy = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], Any]
 PROTECTIVE_STOP_REASON = "the controller is in a protective stop"  # the reason when the controller stopped
 NOT_AT_START = "could not move to the start configuration"  # how a failed move to the start begins
+UNREACHABLE_CHOICES = ("refuse", "nearest", "allow")
 
 
 @dataclass
@@ -143,6 +146,9 @@ class EpisodeResult:
     final_qd: list[float] | None = None
     monitor_events: list[dict[str, Any]] = field(default_factory=list)
     ended_at: float | None = None  # time.monotonic() when the outcome was decided
+    requested_target: list[float] | None = (
+        None  # the target asked for, where unreachable="nearest" replaced it
+    )
 
     @property
     def success(self) -> bool:
@@ -203,6 +209,11 @@ class EpisodeSettings:
         mode: "speed" or "servo"; servo_lookahead (s), servo_gain: servoJ's.
         start: (6,) rad to moveJ to first (None: where the arm is), at move_speed rad/s and
             move_acceleration rad/s^2.
+        unreachable: a target no admissible configuration of the start's singularity-free cell
+            reaches (``cells.nearest_reachable``, checked before any motion): "refuse" ends the
+            episode ``UNREACHABLE`` with one line naming the target, the cell and the nearest
+            reachable point; "nearest" goes to that point instead (``EpisodeResult.requested_target``
+            keeps the target asked for); "allow" skips the check.
     """
 
     dt: float
@@ -215,11 +226,14 @@ class EpisodeSettings:
     start: Sequence[float] | None = None
     move_speed: float = 1.05
     move_acceleration: float = 1.4
+    unreachable: str = "refuse"
 
     def validate(self) -> EpisodeSettings:
-        """``self``; raises ValueError on an unknown mode or dt <= 0."""
+        """``self``; raises ValueError on an unknown mode or ``unreachable``, or dt <= 0."""
         if self.mode not in ("speed", "servo"):
             raise ValueError(f"mode must be 'speed' or 'servo', got {self.mode!r}")
+        if self.unreachable not in UNREACHABLE_CHOICES:
+            raise ValueError(f"unreachable must be one of {UNREACHABLE_CHOICES}, got {self.unreachable!r}")
         if not self.dt > 0.0:
             raise ValueError(f"dt must be > 0 s, got {self.dt}")
         return self
@@ -295,6 +309,10 @@ class _Episode:
         if hasattr(policy, "set_acceleration"):
             policy.set_acceleration(self.accel)
         self.judge = _CycleJudge(self.kin, self.th)
+        margins = getattr(self.filt, "margins", None)  # the goal offered for an unreachable target keeps it
+        self.clearance = (
+            float(margins.clearance) if margins is not None else load_safety_config().filter.braking.clearance
+        )
         self.goal_t = torch.as_tensor(self.goal, dtype=torch.float32).reshape(1, 3)
         self.result = EpisodeResult(
             Outcome.ABORTED, None, self.goal.tolist(), float(cfg.dt), float(robot.period), 0.0
@@ -344,6 +362,10 @@ class _Episode:
                 Outcome.EMERGENCY_STOP, f"robot halted before the episode: {robot.halted} (robot.release())"
             )
             return
+        refused = self._check_target()
+        if refused is not None:
+            self._end(Outcome.UNREACHABLE, refused)
+            return
         if cfg.start is not None:
             failed = move_to_start(
                 robot, cfg.start, self.q_min, self.q_max, cfg.move_speed, cfg.move_acceleration
@@ -355,6 +377,42 @@ class _Episode:
         with torch.no_grad():
             while not self._cycle():
                 pass
+
+    def _check_target(self) -> str | None:
+        """Before any motion: the refusal line for a target the start's cell does not reach, or None
+        (reachable, replaced by the nearest reachable point, the check off, or joint data the first
+        cycle will stop on)."""
+        cfg = self.cfg
+        if cfg.unreachable == "allow":
+            return None
+        if cfg.start is not None:
+            q0 = np.asarray(cfg.start, dtype=np.float64).reshape(6)
+        else:
+            s = self.robot.state()
+            if s.link_error is not None or validate_state(s, self.q_min, self.q_max) is not None:
+                return None
+            q0 = s.q
+        near = check_targets(
+            self.kin,
+            torch.from_numpy(q0).reshape(1, 6),
+            torch.from_numpy(self.goal).reshape(1, 3),
+            self.th,
+            self.clearance,
+        )
+        if bool(near.reach.ok[0]):
+            return None
+        line = near.describe(0)
+        if cfg.unreachable == "refuse":
+            log.warning("refused before any motion: %s", line)
+            return f"{line} (unreachable='nearest' goes there)"
+        log.warning("%s: going there instead", line)
+        self.result.requested_target = self.goal.tolist()
+        self.goal = near.point[0].numpy().astype(np.float64)
+        self.goal_t = torch.as_tensor(self.goal, dtype=torch.float32).reshape(1, 3)
+        self.result.target = self.goal.tolist()
+        if self.monitor is not None:
+            self.monitor.target = self.goal
+        return None
 
     def _cycle(self) -> bool:
         """One controller cycle; True when the episode has ended."""
@@ -552,6 +610,7 @@ def run_episode(
     start: Sequence[float] | None = None,
     move_speed: float = 1.05,
     move_acceleration: float = 1.4,
+    unreachable: str = "refuse",
 ) -> EpisodeResult:
     """Run ``policy`` on ``robot`` until the TCP reaches ``target`` or the episode ends otherwise.
 
@@ -560,10 +619,12 @@ def run_episode(
         policy: ``qd_cmd = policy(q, qd, target)`` (see the module docstring).
         target: (3,) m in the Base frame.
         dt, tolerance, timeout_s, acceleration, mode, servo_lookahead, servo_gain, start, move_speed,
-            move_acceleration: ``EpisodeSettings`` (the policy period s, success radius m, wall-clock
-            limit s, speedJ acceleration rad/s^2 or None for the robot's ``motion.acceleration``,
-            "speed" or "servo", servoJ's settings, the (6,) rad to moveJ to first, outside the
-            episode's time, or None to start where the arm is, and that move's rad/s and rad/s^2).
+            move_acceleration, unreachable: ``EpisodeSettings`` (the policy period s, success radius
+            m, wall-clock limit s, speedJ acceleration rad/s^2 or None for the robot's
+            ``motion.acceleration``, "speed" or "servo", servoJ's settings, the (6,) rad to moveJ to
+            first, outside the episode's time, or None to start where the arm is, and that move's
+            rad/s and rad/s^2; what to do with a target the start's cell does not reach: "refuse",
+            "nearest" or "allow").
         monitor: a ``SafetyMonitor`` on the same robot; started here (and stopped at the end) unless
             already running. None runs without one (the filter and the runner's own checks remain).
         safety_filter: "default" for ``SafetyFilter.default(robot.model, dt)`` (none for a policy that
@@ -588,5 +649,6 @@ def run_episode(
         start,
         move_speed,
         move_acceleration,
+        unreachable,
     )
     return _Episode(robot, policy, target, settings, monitor, safety_filter, thresholds).run()
