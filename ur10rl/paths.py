@@ -1,7 +1,9 @@
 """Where the project's data lives: ``conf/`` (Hydra configs) and ``assets/`` (URDFs).
 
-ur10rl runs from a checkout (``make install`` makes an editable install), so both folders sit beside
-the package. ``UR10RL_HOME`` points elsewhere when the package is installed on its own.
+Looked for, in order: ``UR10RL_HOME`` (a folder holding both, to use your own configs), the checkout
+beside the package (``make install`` makes an editable install), then the copy a wheel ships inside
+the package (``ur10rl/_data/``, written by ``setup.py``). Hydra's ``--config-dir`` adds a folder of
+configs on top of whichever is found.
 """
 
 from __future__ import annotations
@@ -16,17 +18,23 @@ def project_root() -> Path:
     """The folder holding ``conf/`` and ``assets/``.
 
     Raises:
-        FileNotFoundError: neither ``UR10RL_HOME`` nor the checkout beside the package has them.
+        FileNotFoundError: ``UR10RL_HOME`` is set to a folder without them, or neither the checkout
+            nor the package has them.
     """
     env = os.environ.get("UR10RL_HOME")
-    candidates = [Path(env)] if env else []
-    candidates.append(Path(__file__).resolve().parent.parent)
+    if env:
+        root = Path(env)
+        if (root / "conf").is_dir() and (root / "assets").is_dir():
+            return root
+        raise FileNotFoundError(f"UR10RL_HOME={env} has no conf/ and assets/ folders")
+    package = Path(__file__).resolve().parent
+    candidates = [package.parent, package / "_data"]
     for root in candidates:
         if (root / "conf").is_dir() and (root / "assets").is_dir():
             return root
     raise FileNotFoundError(
         f"ur10rl data folders conf/ and assets/ not found in {[str(c) for c in candidates]}; "
-        "run from a checkout (make install) or set UR10RL_HOME to one"
+        "run from a checkout (make install), install the wheel, or set UR10RL_HOME to a folder with both"
     )
 
 
