@@ -20,7 +20,10 @@ seed: 0
 total_frames: 60000000
 time_budget_s: 760          # s of PPO iterations; + start, held-out eval and export: make train <= 15 min
 checkpoint_every: 10        # iterations
-eval_episodes: 1000         # held-out episodes at the end, whole workspace
+eval_episodes: 1000         # held-out episodes at the end, whole workspace, per target set
+eval_targets: [cell, workspace]  # side by side: the TCPs of configurations of the start's cell (as in
+                            # training) and positions uniform over the workspace (as a user gives them;
+                            # those the start's cell does not reach are reported apart); eval.json: the first
 eval_seed: 12345            # never used for training
 resume: null
 # policy.pt (TorchScript, the latch inside) and policy.pt2 (torch.export, ~30 s); policy.onnx takes

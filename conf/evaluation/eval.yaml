@@ -42,6 +42,9 @@ seed: 12345             # sampled pairs (the env's own sampler, whole workspace)
 eval:
   starts_file: null     # CSV, header q1,q2,q3,q4,q5,q6 (rad), one episode per row
   targets_file: null    # CSV, header x,y,z (m, Base frame), row i is the target of start i
+  targets: cell         # sampled targets: cell (the TCP of a configuration of the start's cell, as in
+                        # training) | workspace (uniform in Cartesian space over the workspace shell, as a
+                        # user gives them; those the start's cell does not reach are reported, not run)
 baselines: [classical, no_safety]
 classical:
   mode: joint           # joint: a straight line in joint space to Algorithm 1's goal; resolved_rate: DLS

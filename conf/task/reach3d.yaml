@@ -15,6 +15,10 @@ collision_free_samples: true  # no start or target configuration in self-collisi
 # first sampler (5.7 % of its held-out target positions no admissible configuration of the start's
 # cell reaches: scripts/cell_reachability.py).
 targets_in_start_cell: true
+# The share of targets drawn by position instead: uniform in Cartesian space (within the curriculum
+# radius of the start TCP, else over the workspace), kept where a configuration of the start's cell
+# that is NORMAL at rest and free of contact reaches them, as a user gives targets (needs plane: null).
+workspace_targets: 0.0
 # Distance the distance and progress terms shape with: path (along the way the base can turn
 # without passing its limit, ours) or euclidean (the paper). Success is always the straight distance.
 shaping_distance: path

@@ -150,3 +150,57 @@ def test_the_folded_elbow_where_cells_could_join_always_collides(robot):
     )
     assert not bool(SelfCollisionChecker(kin.model.urdf, kin.model.joints)(q).any())
     assert bool((CapsuleCollision(kin.model).pair_distances(q).amin(-1) < 0).all())
+
+
+def _by_position(share: float) -> ReachSampler:
+    from ur10rl.envs.sampling import WorkspaceTargets
+
+    from ur10rl.kinematics.collision import CapsuleCollision
+
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    capsules = CapsuleCollision(kin.model).to(torch.float64)
+    return ReachSampler(kin, normal, 0.05, 0.05, collision_free=lambda q: ~capsules.collides(q, 0.0),
+                        cells=SingularityCells(kin.model), workspace=WorkspaceTargets(share, 0.05, 50.0, 0.0))  # fmt: skip
+
+
+@pytest.mark.parametrize("radius", [0.2, None])
+def test_targets_drawn_by_position_are_reached_by_an_admissible_configuration_of_the_start_cell(radius):
+    from ur10rl.kinematics.collision import CapsuleCollision
+
+    s = _by_position(1.0)
+    g = torch.Generator().manual_seed(4)
+    q0, tcp = s.configurations(200, g)
+    q_t, target, found = s.target_configurations(q0, tcp, radius, g)
+    assert bool(found.all())
+    torch.testing.assert_close(s.kin.position(q_t), target)  # the configuration found reaches it
+    assert bool(s.cells.same(q_t, q0).all()) and bool(normal(s.kin.metrics(q_t)).all())
+    assert not bool(CapsuleCollision(s.kin.model).to(torch.float64).collides(q_t, 0.0).any())
+    d = (target - tcp).norm(dim=-1)
+    assert bool((d >= 0.05).all()) and bool((target[:, 2] >= 0.05).all())
+    if radius is not None:
+        assert bool((d <= radius).all())
+    mixed = _by_position(0.5).target_configurations(q0, tcp, radius, torch.Generator().manual_seed(4))
+    assert bool(mixed[2].all()) and bool(s.cells.same(mixed[0], q0).all())
+
+
+def test_workspace_positions_are_uniform_in_space_and_in_the_shell():
+    """Uniform in volume: within a band of height fully inside the shell, twice the annulus area holds
+    twice the targets (r in [0.7, 0.9] m against [0.3, 0.5] m, z in [0.4, 0.8] m); the cell sampler's
+    targets (by configuration) are not uniform there."""
+    from ur10rl.kinematics.cells import reachable
+
+    s = _by_position(0.0)
+    g = torch.Generator().manual_seed(5)
+    q0, tcp = s.configurations(1200, g)
+    target = s.workspace_positions(tcp, g)
+    assert bool(((target - tcp).norm(dim=-1) >= 0.05).all()) and bool((target[:, 2] >= 0.05).all())
+    assert bool(reachable(s.kin, None, target, min_mu=0.0, max_kappa=float("inf"), clearance=0.0).ok.all())
+
+    def ratio(p):
+        r, z = p[:, :2].norm(dim=-1), p[:, 2]
+        band = (z >= 0.4) & (z <= 0.8)
+        return float((band & (r >= 0.7) & (r <= 0.9)).sum()) / max(
+            1.0, float((band & (r >= 0.3) & (r <= 0.5)).sum())
+        )
+
+    assert 1.4 < ratio(target) < 2.8, ratio(target)

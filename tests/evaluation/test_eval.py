@@ -257,9 +257,29 @@ def test_targets_unreachable_from_the_start_cell_are_reported_and_not_run(short_
     assert (flagged["pairs"], flagged["count"], doc["episodes"]) == (4, 1, 3)
     assert flagged["rows"][0]["row"] == 3 and flagged["rows"][0]["target"] == pytest.approx(tgt[bad].tolist())
     assert flagged["rows"][0]["start_cell"] == SingularityCells(kin.model).index(q0[bad]).tolist()
+    near = torch.tensor(flagged["rows"][0]["nearest_reachable"], dtype=torch.float64)
+    assert flagged["rows"][0]["distance_m"] == pytest.approx(float((near - tgt[bad]).norm()))
+    assert bool(reachable(kin, q0[bad : bad + 1], near[None], min_mu=0.01, max_kappa=100.0).ok[0])
     assert doc["methods"]["policy"]["episodes"] == 3 and "1 of 4 pairs not run" in doc["table"]
     cfg.eval.starts_file = str(write(tmp_path / "s1.csv", "q1,q2,q3,q4,q5,q6\n" + s.splitlines()[-1] + "\n"))
     cfg.eval.targets_file = str(write(tmp_path / "t1.csv", "x,y,z\n" + t.splitlines()[-1] + "\n"))
     with pytest.raises(HeldOutError, match="none of the 1 targets is reachable"):
         evaluate(cfg, tmp_path / "ev1")
     assert not (tmp_path / "ev1").exists()
+
+
+def test_workspace_targets_are_drawn_by_position_and_the_unreachable_ones_reported(short_run, tmp_path):
+    from ur10rl.evaluation.config import HeldOutConfig
+
+    cfg = EvalConfig(checkpoint=str(short_run), episodes=48, baselines=[], plots=False, trajectories=False,
+                     eval=HeldOutConfig(targets="workspace"))  # fmt: skip
+    doc = evaluate(cfg, tmp_path / "ws")
+    flagged = doc["held_out"]["unreachable_from_start_cell"]
+    assert doc["held_out"]["targets"] == "workspace" and flagged["pairs"] == 48
+    assert doc["methods"]["policy"]["episodes"] == 48 - flagged["count"] > 0
+    assert all(r["distance_m"] > 0 and len(r["nearest_reachable"]) == 3 for r in flagged["rows"])
+    same = evaluate(cfg, tmp_path / "ws2")["held_out"]["unreachable_from_start_cell"]
+    assert same["rows"] == flagged["rows"]  # the same pairs for the same seed
+    cfg.eval = HeldOutConfig()
+    cell = evaluate(cfg, tmp_path / "cell")["held_out"]
+    assert cell["targets"] == "cell" and cell["unreachable_from_start_cell"]["count"] == 0

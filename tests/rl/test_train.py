@@ -72,6 +72,10 @@ def test_smoke_run_end_to_end_and_resume(tmp_path):
     assert (run / "metrics" / "scalars" / "held_out" / "success_rate.csv").is_file()
     doc = json.loads((run / "eval.json").read_text())  # ur10rl-eval's document and the curriculum
     assert doc["methods"]["policy"]["episodes"] == 16 and isinstance(doc["curriculum"], list)
+    other = json.loads((run / "held_out_workspace" / "eval.json").read_text())["held_out"]
+    assert other["targets"] == "workspace" and doc["other_target_sets"]["workspace"]["pairs"] == 16
+    assert set(result["target_sets"]) == {"cell", "workspace"}
+    assert (run / "metrics" / "scalars" / "held_out" / "workspace" / "success_rate.csv").is_file()
     hp = (run / "metrics" / "texts" / "hparams0.txt").read_text()  # the resolved config, once
     assert "algo.frames_per_batch: 2048" in hp and "task.weights.stop: -50.0" in hp
     assert 0.0 <= result["success_rate"] <= 1.0 and result["episodes"] == 16

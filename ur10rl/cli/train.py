@@ -7,8 +7,8 @@
     ur10rl-train resume=outputs/train/<run>        # continue from its checkpoint
 
 Every run directory holds the resolved config, metrics, checkpoint.pt, training.png, eval.json and
-the exported policy (policy.pt, policy.pt2, policy.onnx, policy.json); the last line printed is the
-held-out success rate.
+the exported policy (policy.pt, policy.pt2, policy.onnx, policy.json); the last lines printed are the
+held-out success rates, one per target set (``eval_targets``).
 """
 
 from __future__ import annotations
@@ -174,6 +174,9 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
         env.close()
         held_out = _held_out(cfg, out, trainer.curriculum.events)
         figures = {k: held_out[k] for k in ("success_rate", "emergency_stops", "capsule_contact_episodes")}
+        for name, fig in held_out["target_sets"].items():
+            figures |= {f"{name}/success_rate": fig["success_rate"], f"{name}/stops": fig["stops"]}
+            figures[f"{name}/unreachable_share"] = fig["unreachable_from_start_cell"] / max(1, fig["pairs"])
         tracker.log_metrics({f"held_out/{k}": v for k, v in figures.items()}, step=trainer.frames)
         if cfg.export_formats:  # every run directory holds a deployable policy
             _export(cfg, ckpt, out)
@@ -225,22 +228,49 @@ def _export(cfg: TrainConfig, ckpt: Path, out: Path) -> None:
     log.info("exported %s", ", ".join(str(p.name) for p in paths.values()))
 
 
-def _held_out(cfg: TrainConfig, out: Path, curriculum: list[dict]) -> dict[str, float]:
+def _held_out(cfg: TrainConfig, out: Path, curriculum: list[dict]) -> dict[str, Any]:
     """``ur10rl-eval checkpoint=<run>``'s evaluation of the checkpoint just written (one evaluator):
-    ``eval_episodes`` pairs from the whole workspace on ``eval_seed`` (no training seed uses it), the
-    kinematic simulator, the arms following speedJ at the robot's own acceleration (motion.acceleration,
-    what a deployment sends) with the latency drawn per episode, the policy's filter inside, every
-    outcome judged from the executed states. Writes eval.json (ur10rl-eval's document plus the
-    curriculum's stage changes); returns the policy's summary."""
+    ``eval_episodes`` pairs from the whole workspace on ``eval_seed`` (no training seed uses it) per
+    target set of ``eval_targets``, the kinematic simulator, the arms following speedJ at the robot's
+    own acceleration (motion.acceleration, what a deployment sends) with the latency drawn per episode,
+    the policy's filter inside, every outcome judged from the executed states. The first set writes
+    eval.json (ur10rl-eval's document, the curriculum's stage changes and the other sets' figures),
+    each other set ``held_out_<set>/eval.json``; returns the first set's policy summary, with
+    ``target_sets`` (each set's figures)."""
     from ur10rl.evaluation import EvalConfig, evaluate
+    from ur10rl.evaluation.config import HeldOutConfig
 
-    job = EvalConfig(
-        checkpoint=str(out / "checkpoint.pt"), episodes=cfg.eval_episodes, seed=cfg.eval_seed, baselines=[],
-        plots=False, trajectories=False,
-    )  # fmt: skip
-    doc = evaluate(job, out, extra={"curriculum": curriculum})
-    log.info("held-out evaluation (ur10rl-eval checkpoint=%s):\n%s", out, doc["table"])
-    return doc["methods"]["policy"]
+    def run(targets, where: Path, extra: dict | None = None) -> dict:
+        job = EvalConfig(
+            checkpoint=str(out / "checkpoint.pt"), episodes=cfg.eval_episodes, seed=cfg.eval_seed,
+            eval=HeldOutConfig(targets=targets), baselines=[], plots=False, trajectories=False,
+        )  # fmt: skip
+        doc = evaluate(job, where, extra=extra)
+        log.info("held-out evaluation, %s targets (ur10rl-eval checkpoint=%s eval.targets=%s):\n%s",
+                 targets, out, targets, doc["table"])  # fmt: skip
+        return doc
+
+    sets = {}
+    first, *others = cfg.eval_targets
+    for targets in others:
+        sets[str(targets)] = _set_figures(run(targets, out / f"held_out_{targets}"))
+    doc = run(first, out, {"curriculum": curriculum, "other_target_sets": sets})
+    sets = {str(first): _set_figures(doc), **sets}
+    return doc["methods"]["policy"] | {"target_sets": sets}
+
+
+def _set_figures(doc: dict) -> dict[str, Any]:
+    """One held-out set's headline: pairs drawn, those not run (unreachable from the start's cell),
+    the policy's success rate on the rest and its stops."""
+    policy, flagged = doc["methods"]["policy"], doc["held_out"].get("unreachable_from_start_cell") or {}
+    ends = policy["outcomes"]
+    return {
+        "pairs": flagged.get("pairs", policy["episodes"]),
+        "unreachable_from_start_cell": flagged.get("count", 0),
+        "episodes": policy["episodes"],
+        "success_rate": policy["success_rate"],
+        "stops": ends["emergency_stop"] + ends["protective_stop"] + ends["collision"],
+    }
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="train", version_base="1.3")
@@ -257,10 +287,12 @@ def main(raw: DictConfig) -> None:
 
         out = find_checkpoint(cfg.resume).parent
     result = train(cfg, out)
-    ends = result["outcomes"]
-    stops = ends["emergency_stop"] + ends["protective_stop"] + ends["collision"]
-    print(f"held-out success rate: {result['success_rate']:.3f} over {result['episodes']} episodes "
-          f"({stops} stops), run dir {out}")  # fmt: skip
+    print(f"run dir {out}")
+    for name, fig in result["target_sets"].items():
+        skipped = fig["unreachable_from_start_cell"]
+        print(f"held-out success rate ({name} targets): {fig['success_rate']:.3f} over {fig['episodes']} "
+              f"episodes ({fig['stops']} stops)" + (f"; {skipped} of {fig['pairs']} pairs unreachable from "
+              "the start's cell, not run" if skipped else ""))  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ from torchrl.envs import EnvBase
 from ur10rl.envs import rewards
 from ur10rl.envs.config import MotionRanges, ShapingDistance, TaskConfig
 from ur10rl.envs.observations import OBSERVATION_SIZE, build_observation, limited_base_turn
-from ur10rl.envs.sampling import ReachSampler
+from ur10rl.envs.sampling import ReachSampler, WorkspaceTargets
 from ur10rl.kinematics import Kinematics, Metrics
 from ur10rl.kinematics.cells import SingularityCells
 from ur10rl.safety import FuzzySafety, Response, SafetyFilter, emergency_response
@@ -123,6 +123,12 @@ class ReachEnv(EnvBase):
             plane,
             (lambda q: ~self.capsules.collides(q, margin)) if task.collision_free_samples else None,
             SingularityCells(kin.model) if task.targets_in_start_cell else None,
+            WorkspaceTargets(
+                task.workspace_targets,
+                self.safety_filter.thresholds.mu_warning,
+                self.safety_filter.thresholds.kappa_warning,
+                margin if task.collision_free_samples else float("-inf"),
+            ),
         )
         self.curriculum_radius = task.curriculum_radius
         self.filter_actions = True  # set_safety_filter(False): commands pass unfiltered (evaluation)

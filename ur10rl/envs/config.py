@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-__all__ = ["EnvConfig", "MotionRanges", "Plane", "ShapingDistance", "TaskConfig"]
+__all__ = ["EnvConfig", "MotionRanges", "Plane", "ShapingDistance", "TargetSet", "TaskConfig"]
 
 
 class Plane(StrEnum):
@@ -23,6 +23,13 @@ class ShapingDistance(StrEnum):
 
     euclidean = "euclidean"  # straight, the paper's eq. (4)
     path = "path"  # along the way the base can turn without passing its limit (ours)
+
+
+class TargetSet(StrEnum):
+    """How held-out targets are drawn (the starts are the env sampler's either way)."""
+
+    cell = "cell"  # the env's sampler: the TCP of a configuration of the start's cell (training's)
+    workspace = "workspace"  # as a user gives them: uniform in Cartesian space over the workspace shell
 
 
 @dataclass
@@ -39,6 +46,9 @@ class TaskConfig:
     curriculum_radius: float | None = None
     collision_free_samples: bool = True
     targets_in_start_cell: bool = True
+    # the share of targets drawn by position, uniform in Cartesian space over what the start's cell
+    # reaches (as a user gives them); the rest are the TCP of a configuration drawn from the cell
+    workspace_targets: float = 0.0
     shaping_distance: ShapingDistance = ShapingDistance.path
     # one signed weight per term of ``rewards.REWARD_TERMS`` (gain > 0, cost < 0); the task YAML sets them
     weights: dict[str, float] = field(default_factory=dict)
@@ -55,6 +65,8 @@ class TaskConfig:
             "min_target_distance": self.min_target_distance >= 0,
             "curriculum_radius": self.curriculum_radius is None
             or self.curriculum_radius > self.min_target_distance,
+            "workspace_targets": 0.0 <= self.workspace_targets <= 1.0
+            and (self.workspace_targets == 0.0 or (self.targets_in_start_cell and self.plane is None)),
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:

@@ -14,19 +14,41 @@ axis so their TCP lies at y = 0 (the paper's setting; turning q1 changes no sing
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from ur10rl.kinematics import Kinematics, Metrics
-from ur10rl.kinematics.cells import SingularityCells
+from ur10rl.kinematics.cells import SingularityCells, reachable
 
-__all__ = ["ReachSampler"]
+__all__ = ["ReachSampler", "WorkspaceTargets"]
 
 _MAX_ROUNDS = 200
 _TRIES = 16  # joint-space candidates per start and round when a curriculum radius is set
 _CELL_TRIES = 16  # candidates per start and round drawn inside its cell (whole workspace)
 _SHOULDER_MARGIN = 0.6  # rad beyond a quarter turn on each side of a shoulder band's centre
+_POSITION_TRIES = 4  # Cartesian candidates per start and round (about half land where the cell reaches)
+
+
+@dataclass(frozen=True)
+class WorkspaceTargets:
+    """Targets drawn by position (``task.workspace_targets``): ``share`` of them, uniform in Cartesian
+    space, kept where a configuration of the start's cell with mu >= ``min_mu``, kappa <= ``max_kappa``
+    (Algorithm 5 NORMAL at rest) and ``clearance`` m from contact reaches them, on a ``grid`` x
+    ``grid`` sampling of the free angles (coarse: a position reached only through a narrow window is
+    rejected, never a wrong one kept)."""
+
+    share: float = 0.0
+    min_mu: float = 0.05
+    max_kappa: float = 50.0
+    clearance: float = 0.0
+    grid: int = 12
+
+    @staticmethod
+    def reach(model) -> float:
+        """m, a bound on tool0's distance from the base axis (and above the shoulder): the DH lengths."""
+        return abs(model.a[1]) + abs(model.a[2]) + sum(abs(d) for d in model.d[3:])
 
 
 class ReachSampler:
@@ -41,6 +63,7 @@ class ReachSampler:
             mounting surface (``SelfCollisionChecker``); None: no check.
         cells: singularity-free cells of the arm; target configurations are drawn from the start's
             cell. None: from anywhere in the joint limits (targets a safe motion may not reach).
+        workspace: the share of targets drawn uniform in Cartesian space (``WorkspaceTargets``).
     """
 
     def __init__(
@@ -52,11 +75,15 @@ class ReachSampler:
         plane: str | None = None,
         collision_free: Callable[[Tensor], Tensor] | None = None,
         cells: SingularityCells | None = None,
+        workspace: WorkspaceTargets | None = None,
     ) -> None:
         if plane not in (None, "xz"):
             raise ValueError(f"plane must be None or 'xz', got {plane!r}")
+        if workspace is not None and workspace.share > 0 and (plane is not None or cells is None):
+            raise ValueError("workspace targets need the start's cells and no plane (task.plane: null)")
         self.kin, self.is_normal, self.plane = kin, is_normal, plane
         self.collision_free, self.cells = collision_free, cells
+        self.workspace = workspace or WorkspaceTargets()
         self.min_tcp_height, self.min_target_distance = min_tcp_height, min_target_distance
 
     def _first_valid(
@@ -186,13 +213,120 @@ class ReachSampler:
         """(target configuration (n, 6), its TCP (n, 3), found (n,) bool), one per start.
 
         With ``cells`` set, the configuration lies in its start's cell; with ``radius``, its TCP
-        within ``radius`` of the start's. Rows not found in ``rounds`` rounds hold garbage.
+        within ``radius`` of the start's. A ``workspace.share`` of the rows is drawn by position
+        (``_positions_in_cell``), the rest, and those it finds nothing for, as configurations. Rows
+        not found in ``rounds`` rounds hold garbage.
         """
-        n, dev = q_start.shape[0], q_start.device
         if radius is not None and radius <= self.min_target_distance:
             raise ValueError(
                 f"curriculum radius {radius} m must exceed min_target_distance {self.min_target_distance} m"
             )
+        share = self.workspace.share
+        if share <= 0.0:
+            return self._configurations_in_cell(q_start, tcp_start, radius, generator, rounds)
+        n = q_start.shape[0]
+        by_position = torch.rand(n, generator=generator, device=q_start.device) < share
+        q_target, target = torch.empty_like(q_start), torch.empty_like(tcp_start)
+        found = torch.zeros(n, dtype=torch.bool, device=q_start.device)
+        if bool(by_position.any()):
+            rows = by_position
+            q_target[rows], target[rows], found[rows] = self._positions_in_cell(
+                q_start[rows], tcp_start[rows], radius, generator, rounds
+            )
+        rows = ~found  # the others, and the starts the coarse grid found no position for
+        if bool(rows.any()):
+            q_target[rows], target[rows], found[rows] = self._configurations_in_cell(
+                q_start[rows], tcp_start[rows], radius, generator, rounds
+            )
+        return q_target, target, found
+
+    def _box(self, centre: Tensor | None, radius: float | None, m: int, generator: torch.Generator) -> Tensor:
+        """m positions (m, 3) m: uniform in the cube of half-side ``radius`` about each centre (m, 3),
+        or (radius None) in the cylinder about the base axis that holds the workspace, from
+        ``min_tcp_height`` up (``WorkspaceTargets.reach``); the caller keeps the ones it wants."""
+        kin = self.kin
+        u = torch.rand(m, 3, generator=generator, dtype=kin.dtype, device=kin.device)
+        if radius is not None:
+            return centre + (2 * u - 1) * radius
+        reach = self.workspace.reach(kin.model)
+        r, turn = reach * u[:, 0].sqrt(), 2 * torch.pi * u[:, 1]
+        top = kin.model.d[0] + reach
+        z = self.min_tcp_height + u[:, 2] * (top - self.min_tcp_height)
+        return torch.stack([r * torch.cos(turn), r * torch.sin(turn), z], -1)
+
+    def _positions_in_cell(
+        self, q_start: Tensor, tcp_start: Tensor, radius: float | None, generator: torch.Generator,
+        rounds: int,
+    ) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
+        """Like ``_configurations_in_cell``, but the target position is uniform in Cartesian space
+        (within ``radius`` of the start TCP, else over the workspace), kept where some configuration of
+        the start's cell that is NORMAL at rest and free of contact reaches it (``cells.reachable``
+        on a coarse grid, ``WorkspaceTargets.grid``); that configuration is the target's."""
+        n, dev, w = q_start.shape[0], q_start.device, self.workspace
+        q_target, target = torch.empty_like(q_start), torch.empty_like(tcp_start)
+        todo = torch.arange(n, device=dev)
+        for _ in range(rounds):
+            k = todo.numel()
+            owner = torch.arange(k, device=dev).repeat_interleave(_POSITION_TRIES)
+            centre = tcp_start[todo][owner]
+            cand = self._box(centre, radius, owner.numel(), generator)
+            dist = (cand - centre).norm(dim=-1)
+            keep = (dist >= self.min_target_distance) & (cand[:, 2] >= self.min_tcp_height)
+            if radius is not None:
+                keep &= dist <= radius
+            idx = keep.nonzero().squeeze(-1)
+            ok = torch.zeros(owner.numel(), dtype=torch.bool, device=dev)
+            goal = torch.empty(owner.numel(), 6, dtype=q_start.dtype, device=dev)
+            if idx.numel():
+                r = reachable(self.kin, q_start[todo][owner[idx]], cand[idx], min_mu=w.min_mu,
+                              max_kappa=w.max_kappa, clearance=w.clearance, grid=w.grid, rows=64)  # fmt: skip
+                ok[idx], goal[idx] = r.ok, r.q.to(q_start.dtype)
+            hit = ok.reshape(k, _POSITION_TRIES)
+            has, first = hit.any(-1), hit.to(torch.uint8).argmax(-1)
+            pick = torch.arange(k, device=dev) * _POSITION_TRIES + first
+            q_target[todo[has]], target[todo[has]] = goal[pick[has]], cand[pick[has]]
+            todo = todo[~has]
+            if todo.numel() == 0:
+                break
+        found = torch.ones(n, dtype=torch.bool, device=dev)
+        found[todo] = False
+        return q_target, target, found
+
+    def workspace_positions(self, tcp_start: Tensor, generator: torch.Generator) -> Tensor:
+        """One target (n, 3) m per start TCP (n, 3), the way a user gives them: uniform in Cartesian
+        space over the workspace shell (z >= ``min_tcp_height``, some configuration of any cell within
+        the limits and free of self-collision reaches it: ``cells.reachable`` with no start), at least
+        ``min_target_distance`` from the start TCP. Whether the start's cell reaches it is not asked:
+        that is what an evaluation on them measures."""
+        n, kin = tcp_start.shape[0], self.kin
+        target = torch.empty_like(tcp_start)
+        todo = torch.arange(n, device=tcp_start.device)
+        for _ in range(_MAX_ROUNDS):
+            k = todo.numel()
+            owner = torch.arange(k, device=todo.device).repeat_interleave(_POSITION_TRIES)
+            cand = self._box(None, None, owner.numel(), generator)
+            keep = (cand - tcp_start[todo][owner]).norm(dim=-1) >= self.min_target_distance
+            idx = keep.nonzero().squeeze(-1)
+            ok = torch.zeros(owner.numel(), dtype=torch.bool, device=todo.device)
+            if idx.numel():
+                free = reachable(kin, None, cand[idx], min_mu=0.0, max_kappa=float("inf"), clearance=0.0)
+                ok[idx] = free.ok
+            hit = ok.reshape(k, _POSITION_TRIES)
+            has, first = hit.any(-1), hit.to(torch.uint8).argmax(-1)
+            pick = torch.arange(k, device=todo.device) * _POSITION_TRIES + first
+            target[todo[has]] = cand[pick[has]]
+            todo = todo[~has]
+            if todo.numel() == 0:
+                return target
+        raise RuntimeError(f"could not sample {n} workspace targets in {_MAX_ROUNDS} rounds")
+
+    def _configurations_in_cell(
+        self, q_start: Tensor, tcp_start: Tensor, radius: float | None, generator: torch.Generator,
+        rounds: int,
+    ) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
+        """``target_configurations`` by configuration: the TCP of a valid configuration (of the
+        start's cell with ``cells``), within ``radius`` of the start TCP if set."""
+        n, dev = q_start.shape[0], q_start.device
         q_target, target = torch.empty_like(q_start), torch.empty_like(tcp_start)
         todo = torch.arange(n, device=dev)
         for _ in range(rounds):

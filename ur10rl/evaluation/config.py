@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+from ur10rl.envs.config import TargetSet
+
 __all__ = [
     "BASELINES",
     "Backend",
@@ -43,10 +45,12 @@ class ClassicalMode(StrEnum):
 
 @dataclass
 class HeldOutConfig:
-    """Held-out start/target pairs from CSV files (both or neither); None: sampled with ``seed``."""
+    """Held-out start/target pairs from CSV files (both or neither); None: sampled with ``seed``,
+    the targets drawn as ``targets`` says."""
 
     starts_file: str | None = None  # header q1..q6, rad
     targets_file: str | None = None  # header x,y,z, m, Base frame
+    targets: TargetSet = TargetSet.cell
 
 
 @dataclass

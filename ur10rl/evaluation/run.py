@@ -14,7 +14,7 @@ from typing import Any
 
 import torch
 
-from ur10rl.evaluation.config import Backend, EvalConfig, Preset
+from ur10rl.evaluation.config import Backend, EvalConfig, Preset, TargetSet
 from ur10rl.evaluation.controllers import ClassicalPlanner, Controller, from_module, guarded
 from ur10rl.evaluation.episodes import read_pairs, sample_pairs
 from ur10rl.evaluation.metrics import derive, judge_executed, summarize
@@ -190,7 +190,12 @@ def _pairs(cfg: EvalConfig, subject: Subject, kin64) -> tuple[torch.Tensor, torc
     sampler = EnvRunner("kinematic", subject.task, subject.robot, subject.safety, {}, cfg.seed)  # draws only
     env = sampler.make_env(cfg.episodes or SAMPLED_EPISODES)
     try:
-        return sample_pairs(env, cfg.episodes or SAMPLED_EPISODES)
+        starts, targets = sample_pairs(env, cfg.episodes or SAMPLED_EPISODES)
+        if cfg.eval.targets == TargetSet.workspace:
+            generator = torch.Generator(device=env.device).manual_seed(cfg.seed)
+            tcp = env.kin.position(starts.to(env.kin.dtype))
+            targets = env.sampler.workspace_positions(tcp, generator).double().cpu()
+        return starts, targets
     finally:
         env.close()
 
@@ -357,6 +362,7 @@ def _document(
             "starts_file": cfg.eval.starts_file,
             "targets_file": cfg.eval.targets_file,
             "seed": None if cfg.eval.starts_file or cfg.preset else cfg.seed,
+            "targets": None if cfg.eval.starts_file or cfg.preset else str(cfg.eval.targets),
         },
         "dt_s": subject.task.dt,
         "horizon_s": subject.task.horizon_s,

@@ -155,7 +155,7 @@ def _admissible(kin, capsules, q: Tensor, min_mu: float, max_kappa: float, clear
 
 def reachable(
     kin: Kinematics,
-    q_start: Tensor,
+    q_start: Tensor | None,
     target: Tensor,
     *,
     min_mu: float,
@@ -168,7 +168,8 @@ def reachable(
 
     Args:
         kin: the arm (float64 recommended).
-        q_start: (B, 6) rad; target: (B, 3) m, controller Base frame.
+        q_start: (B, 6) rad; target: (B, 3) m, controller Base frame. ``q_start=None`` asks of the
+            whole workspace instead: some configuration of any cell (``Reach.cell`` is -1 there).
         min_mu, max_kappa: what the goal configuration must satisfy at rest (Algorithm 5 NORMAL or
             WARNING: mu_critical and kappa_critical; the kinematics layer takes them as numbers).
         clearance: capsule clearance the goal keeps from self-collision and the mounting surface, m.
@@ -184,6 +185,9 @@ def reachable(
     """
     from ur10rl.kinematics.ik.analytic import ik_position
 
+    anywhere = q_start is None
+    if anywhere:  # every cell: the IK solutions as they come (wrapped into one turn, within the limits)
+        q_start = torch.zeros(target.shape[0], 6, dtype=target.dtype)
     _check_pairs(q_start, target)
     cells, capsules = SingularityCells(kin.model), _capsules(kin)
     step = 2 * _PI / grid
@@ -194,9 +198,11 @@ def reachable(
     for s in range(0, q_start.shape[0], rows):
         start, pos = q_start[s : s + rows].double(), target[s : s + rows].double()
         sol = ik_position(kin, pos, q5, phi)
-        cell = cells.index(start)
-        want = cell.unsqueeze(1).expand(*sol.q.shape[:-1], 3)
-        q = _into_cell(cells, sol.q, want)
+        if anywhere:
+            cell, q = torch.full((pos.shape[0], 3), -1, dtype=torch.long), sol.q
+        else:
+            cell = cells.index(start)
+            q = _into_cell(cells, sol.q, cell.unsqueeze(1).expand(*sol.q.shape[:-1], 3))
         good = sol.valid & torch.isfinite(q).all(-1) & ((q >= lo) & (q <= hi)).all(-1)
         score = torch.full(good.shape, -1.0, dtype=torch.float64)
         idx = good.nonzero(as_tuple=True)

@@ -11,7 +11,7 @@ from typing import Any
 
 from omegaconf import MISSING
 
-from ur10rl.envs.config import EnvConfig, TaskConfig
+from ur10rl.envs.config import EnvConfig, TargetSet, TaskConfig
 from ur10rl.rl.curriculum import CurriculumConfig
 from ur10rl.rl.ppo import PPOConfig
 from ur10rl.safety.config import SafetyConfig
@@ -52,7 +52,9 @@ class TrainConfig:
     total_frames: int = 60_000_000
     time_budget_s: float | None = 760.0  # s of PPO iterations, then stop collecting; None: no budget
     checkpoint_every: int = 10  # iterations
-    eval_episodes: int = 1000  # held-out episodes at the end, whole workspace
+    eval_episodes: int = 1000  # held-out episodes at the end, whole workspace, per target set
+    # held-out target sets (ur10rl.envs.config.TargetSet), side by side; the first is eval.json's
+    eval_targets: list[TargetSet] = field(default_factory=lambda: [TargetSet.cell, TargetSet.workspace])
     eval_seed: int = 12345  # differs from training seeds
     resume: str | None = None  # a run directory or checkpoint file
     export_formats: list[str] = field(default_factory=lambda: ["pt", "pt2"])  # ur10rl-export
@@ -69,6 +71,8 @@ class TrainConfig:
             bad.append(f"logger.name {self.logger.name!r} not in {LOGGERS}")
         if self.checkpoint_every < 1 or self.eval_episodes < 1:
             bad.append("checkpoint_every and eval_episodes must be >= 1")
+        if not self.eval_targets or len(set(self.eval_targets)) != len(self.eval_targets):
+            bad.append(f"eval_targets must name each target set once, got {self.eval_targets}")
         if bad:
             raise ValueError("; ".join(bad))
         self.task.validate()
