@@ -154,13 +154,19 @@ def test_the_folded_elbow_where_cells_could_join_always_collides(robot):
 
 def _by_position(share: float) -> ReachSampler:
     from ur10rl.envs.sampling import WorkspaceTargets
-
     from ur10rl.kinematics.collision import CapsuleCollision
 
     kin = load_kinematics("ur10", dtype=torch.float64)
     capsules = CapsuleCollision(kin.model).to(torch.float64)
-    return ReachSampler(kin, normal, 0.05, 0.05, collision_free=lambda q: ~capsules.collides(q, 0.0),
-                        cells=SingularityCells(kin.model), workspace=WorkspaceTargets(share, 0.05, 50.0, 0.0))  # fmt: skip
+    return ReachSampler(
+        kin,
+        normal,
+        0.05,
+        0.05,
+        collision_free=lambda q: ~capsules.collides(q, 0.0),
+        cells=SingularityCells(kin.model),
+        workspace=WorkspaceTargets(share, 0.05, 50.0, 0.0),
+    )
 
 
 @pytest.mark.parametrize("radius", [0.2, None])
@@ -191,7 +197,7 @@ def test_workspace_positions_are_uniform_in_space_and_in_the_shell():
 
     s = _by_position(0.0)
     g = torch.Generator().manual_seed(5)
-    q0, tcp = s.configurations(1200, g)
+    _, tcp = s.configurations(1200, g)
     target = s.workspace_positions(tcp, g)
     assert bool(((target - tcp).norm(dim=-1) >= 0.05).all()) and bool((target[:, 2] >= 0.05).all())
     assert bool(reachable(s.kin, None, target, min_mu=0.0, max_kappa=float("inf"), clearance=0.0).ok.all())
