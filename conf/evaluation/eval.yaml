@@ -47,9 +47,14 @@ eval:
                         # user gives them; those the start's cell does not reach are reported, not run)
 baselines: [classical, no_safety]
 classical:
-  mode: joint           # joint: a straight line in joint space to Algorithm 1's goal; resolved_rate: DLS
-  max_speed: 0.5        # rad/s per joint: Algorithm 5's qd_stop (conf/safety/default.yaml), so a critical
-                        # warning never turns into an emergency stop by speed alone
+  # time_optimal: the goal configuration of the start's cell with the largest mu, a time-optimal joint
+  # trajectory to it (ruckig, within speed_limit and speedJ's acceleration), planned again every period
+  # from the measured state; joint: a straight line in joint space to Algorithm 1's goal at max_speed;
+  # resolved_rate: DLS on the TCP error
+  mode: time_optimal
+  speed_limit: null     # rad/s per joint, time_optimal; null: the robot's joint speed limits
+  max_speed: 0.5        # rad/s per joint, joint / resolved_rate: Algorithm 5's qd_stop
+                        # (conf/safety/default.yaml), so a critical warning never becomes a stop by speed
   tcp_gain: 2.0         # 1/s, resolved_rate
   max_tcp_speed: 0.25   # m/s, resolved_rate
   damping: 0.05         # m, resolved_rate damped least squares

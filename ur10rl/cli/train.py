@@ -19,6 +19,7 @@ import shutil
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -145,10 +146,12 @@ def _setup(cfg: TrainConfig):
     return env, trainer, rows, ids
 
 
-def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
+def train(cfg: TrainConfig, out: Path, on_iteration: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """The whole job: envs, PPO iterations with checkpoints, plots, held-out evaluation, export. The
     tracker gets the resolved config as hparams (a new run), one dict of metrics per iteration and the
-    held-out figures, and is closed on every way out."""
+    held-out figures, and is closed on every way out. ``on_iteration(stats)`` is called after each
+    iteration (``ur10rl-tune``'s pruning report); an exception it raises ends the run after the
+    checkpoint is written, and propagates."""
     from ur10rl.rl.checkpoint import rng_state, save_checkpoint
     from ur10rl.rl.report import plot_training
 
@@ -165,7 +168,7 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
     try:
         if cfg.resume is None:
             tracker.log_hparams(hparams(resolved))
-        signum = _iterate(cfg, trainer, rows, tracker, checkpoint)
+        signum = _iterate(cfg, trainer, rows, tracker, checkpoint, on_iteration)
         if signum is not None:
             log.warning("stopped by signal %d; checkpoint at %s", signum, ckpt)
             env.close()
@@ -185,7 +188,7 @@ def train(cfg: TrainConfig, out: Path) -> dict[str, float]:
         tracker.close()  # flushes and ends the tracking run (an error, a signal, the end)
 
 
-def _iterate(cfg: TrainConfig, trainer, rows: list, tracker, checkpoint) -> int | None:
+def _iterate(cfg: TrainConfig, trainer, rows: list, tracker, checkpoint, on_iteration=None) -> int | None:
     """PPO iterations until ``total_frames``, the time budget or SIGINT/SIGTERM (returned, else None),
     a checkpoint every ``checkpoint_every`` iterations and on the way out."""
     from tqdm import tqdm
@@ -212,6 +215,8 @@ def _iterate(cfg: TrainConfig, trainer, rows: list, tracker, checkpoint) -> int 
                             fps=f"{stats['fps']:.0f}")  # fmt: skip
             if trainer.iteration % cfg.checkpoint_every == 0:
                 checkpoint()
+            if on_iteration is not None:
+                on_iteration(stats)
     finally:
         bar.close()
         checkpoint()

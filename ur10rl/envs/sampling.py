@@ -9,6 +9,13 @@ envs), the target configuration also lies in the start's singularity-free cell
 (``ur10rl.kinematics.cells``): a target only reachable through a singularity would end every safe
 episode in an Algorithm 5 stop or a timeout. With ``plane="xz"`` both are turned about the base
 axis so their TCP lies at y = 0 (the paper's setting; turning q1 changes no singularity metric).
+
+Drawing target *configurations* uniformly weights positions by how many configurations of the cell
+reach them. ``WorkspaceTargets.share`` of the targets are drawn by *position* instead, uniform in
+Cartesian space (within the curriculum radius, else over the workspace), kept where a NORMAL,
+contact-free configuration of the start's cell reaches them (``cells.reachable``).
+``workspace_positions`` draws held-out targets the way a user gives them: uniform over the workspace
+shell, whichever cell reaches them (``eval.targets=workspace``).
 """
 
 from __future__ import annotations

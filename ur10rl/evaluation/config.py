@@ -39,7 +39,10 @@ class Preset(StrEnum):
 class ClassicalMode(StrEnum):
     """How the classical planner moves to its IK goal."""
 
-    joint = "joint"  # straight line in joint space at a capped joint speed
+    time_optimal = (
+        "time_optimal"  # cell-aware IK goal, time-optimal joint trajectory (evaluation/trajectory.py)
+    )
+    joint = "joint"  # Algorithm 1's IK goal, straight line in joint space at a capped joint speed
     resolved_rate = "resolved_rate"  # damped least squares on the TCP error, null space toward the goal
 
 
@@ -55,10 +58,12 @@ class HeldOutConfig:
 
 @dataclass
 class ClassicalConfig:
-    """The classical baseline: Algorithm 1's IK goal, then joint-space or resolved-rate motion."""
+    """The classical baseline: a time-optimal trajectory to a cell-aware IK goal, or Algorithm 1's
+    IK goal, then joint-space or resolved-rate motion."""
 
-    mode: ClassicalMode = ClassicalMode.joint
-    max_speed: float = 0.5  # rad/s on every joint
+    mode: ClassicalMode = ClassicalMode.time_optimal
+    max_speed: float = 0.5  # rad/s on every joint (joint, resolved_rate)
+    speed_limit: float | None = None  # rad/s on every joint (time_optimal); None: the robot's limits
     tcp_gain: float = 2.0  # 1/s, resolved-rate: TCP velocity = gain * error
     max_tcp_speed: float = 0.25  # m/s, resolved-rate
     damping: float = 0.05  # m, resolved-rate damped least squares
@@ -150,6 +155,8 @@ class EvalConfig:
         c = self.classical
         if min(c.max_speed, c.tcp_gain, c.max_tcp_speed, c.damping) <= 0 or c.null_gain < 0:
             bad.append("classical: max_speed, tcp_gain, max_tcp_speed, damping must be > 0, null_gain >= 0")
+        if c.speed_limit is not None and not c.speed_limit > 0:
+            bad.append(f"classical.speed_limit must be > 0 rad/s or null, got {c.speed_limit}")
         if self.plot_episodes < 0:
             bad.append("plot_episodes must be >= 0")
         a, ra = self.acceleration, self.robot.acceleration

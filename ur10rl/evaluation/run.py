@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from ur10rl.evaluation.config import Backend, EvalConfig, Preset, TargetSet
+from ur10rl.evaluation.config import Backend, ClassicalMode, EvalConfig, Preset, TargetSet
 from ur10rl.evaluation.controllers import ClassicalPlanner, Controller, from_module, guarded
 from ur10rl.evaluation.episodes import read_pairs, sample_pairs
 from ur10rl.evaluation.metrics import derive, judge_executed, summarize
@@ -116,7 +117,14 @@ def _controllers(
         methods["no_safety"] = guarded(module.policy_command, safety_filter, False, accel)
     planner = None
     if "classical" in cfg.baselines:
-        planner = ClassicalPlanner(kin64, cfg.classical, subject.task.dt)
+        if cfg.classical.mode == ClassicalMode.time_optimal:
+            from ur10rl.evaluation.trajectory import TimeOptimalPlanner
+
+            speed = math.inf if cfg.classical.speed_limit is None else cfg.classical.speed_limit
+            planner = TimeOptimalPlanner(kin64, safety_filter.thresholds, subject.task.dt, speed, accel,
+                                         safety_filter.margins.clearance)  # fmt: skip
+        else:
+            planner = ClassicalPlanner(kin64, cfg.classical, subject.task.dt)
         methods["classical"] = guarded(planner, safety_filter, True, accel)
     return methods, planner
 
