@@ -6,3 +6,4 @@ defaults:
   - _self_
 name: paper_xz
 plane: xz
+workspace_targets: 0.0   # targets by position are not drawn in a plane

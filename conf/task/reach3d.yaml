@@ -17,8 +17,11 @@ collision_free_samples: true  # no start or target configuration in self-collisi
 targets_in_start_cell: true
 # The share of targets drawn by position instead: uniform in Cartesian space (within the curriculum
 # radius of the start TCP, else over the workspace), kept where a configuration of the start's cell
-# that is NORMAL at rest and free of contact reaches them, as a user gives targets (needs plane: null).
-workspace_targets: 0.0
+# that is NORMAL at rest and free of contact reaches them, as a user gives targets (needs plane: null;
+# with targets_in_start_cell: false, the first sampler, every target is by configuration).
+# 0.5 against 0.0 (make train, one seed each): 79.9 % against 74.3 % on user-like held-out targets,
+# 89.3 % against 86.8 % on the cell set (docs/training.md).
+workspace_targets: 0.5
 # Distance the distance and progress terms shape with: path (along the way the base can turn
 # without passing its limit, ours) or euclidean (the paper). Success is always the straight distance.
 shaping_distance: path

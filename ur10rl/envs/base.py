@@ -124,7 +124,7 @@ class ReachEnv(EnvBase):
             (lambda q: ~self.capsules.collides(q, margin)) if task.collision_free_samples else None,
             SingularityCells(kin.model) if task.targets_in_start_cell else None,
             WorkspaceTargets(
-                task.workspace_targets,
+                task.workspace_targets if task.targets_in_start_cell else 0.0,
                 self.safety_filter.thresholds.mu_warning,
                 self.safety_filter.thresholds.kappa_warning,
                 margin if task.collision_free_samples else float("-inf"),

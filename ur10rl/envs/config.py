@@ -47,8 +47,9 @@ class TaskConfig:
     collision_free_samples: bool = True
     targets_in_start_cell: bool = True
     # the share of targets drawn by position, uniform in Cartesian space over what the start's cell
-    # reaches (as a user gives them); the rest are the TCP of a configuration drawn from the cell
-    workspace_targets: float = 0.0
+    # reaches (as a user gives them); the rest are the TCP of a configuration drawn from the cell. Needs
+    # plane: null; without targets_in_start_cell (the first sampler) every target is by configuration
+    workspace_targets: float = 0.5
     shaping_distance: ShapingDistance = ShapingDistance.path
     # one signed weight per term of ``rewards.REWARD_TERMS`` (gain > 0, cost < 0); the task YAML sets them
     weights: dict[str, float] = field(default_factory=dict)
@@ -66,7 +67,7 @@ class TaskConfig:
             "curriculum_radius": self.curriculum_radius is None
             or self.curriculum_radius > self.min_target_distance,
             "workspace_targets": 0.0 <= self.workspace_targets <= 1.0
-            and (self.workspace_targets == 0.0 or (self.targets_in_start_cell and self.plane is None)),
+            and (self.workspace_targets == 0.0 or self.plane is None),
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:

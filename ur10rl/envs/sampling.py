@@ -87,7 +87,7 @@ class ReachSampler:
         if plane not in (None, "xz"):
             raise ValueError(f"plane must be None or 'xz', got {plane!r}")
         if workspace is not None and workspace.share > 0 and (plane is not None or cells is None):
-            raise ValueError("workspace targets need the start's cells and no plane (task.plane: null)")
+            raise ValueError("targets by position need the start's cells and no plane (task.plane: null)")
         self.kin, self.is_normal, self.plane = kin, is_normal, plane
         self.collision_free, self.cells = collision_free, cells
         self.workspace = workspace or WorkspaceTargets()

@@ -195,7 +195,9 @@ def _pairs(cfg: EvalConfig, subject: Subject, kin64) -> tuple[torch.Tensor, torc
         if cfg.episodes is not None:
             starts, targets = starts[: cfg.episodes], targets[: cfg.episodes]
         return starts, targets
-    sampler = EnvRunner("kinematic", subject.task, subject.robot, subject.safety, {}, cfg.seed)  # draws only
+    # the cell set is by configuration whatever share of the run's training targets was drawn by position
+    task = dataclasses.replace(subject.task, workspace_targets=0.0)
+    sampler = EnvRunner("kinematic", task, subject.robot, subject.safety, {}, cfg.seed)  # draws only
     env = sampler.make_env(cfg.episodes or SAMPLED_EPISODES)
     try:
         starts, targets = sample_pairs(env, cfg.episodes or SAMPLED_EPISODES)
