@@ -200,7 +200,10 @@ def test_workspace_positions_are_uniform_in_space_and_in_the_shell():
     _, tcp = s.configurations(1200, g)
     target = s.workspace_positions(tcp, g)
     assert bool(((target - tcp).norm(dim=-1) >= 0.05).all()) and bool((target[:, 2] >= 0.05).all())
-    assert bool(reachable(s.kin, None, target, min_mu=0.0, max_kappa=float("inf"), clearance=0.0).ok.all())
+    free = reachable(
+        s.kin, None, target, min_mu=0.0, max_kappa=float("inf"), clearance=0.0, grid=s.workspace.grid
+    )
+    assert bool(free.ok.all())  # a configuration free of contact, of some cell, puts tool0 there
 
     def ratio(p):
         r, z = p[:, :2].norm(dim=-1), p[:, 2]

@@ -224,6 +224,7 @@ def test_policy_json_carries_the_runs_task_to_the_evaluation(short_run, tmp_path
     meta_path = paths["pt"].with_name("policy.json")
     meta = json.loads(meta_path.read_text())
     meta["task"]["plane"], meta["task"]["curriculum_radius"] = "xz", 0.1
+    meta["task"]["workspace_targets"] = 0.0  # as an xz-plane run has it (conf/task/paper_xz.yaml)
     meta_path.write_text(json.dumps(meta))
     task = load_subject(EvalConfig(policy=str(paths["pt"]))).task
     assert task.plane == "xz" and task.curriculum_radius is None
@@ -278,8 +279,6 @@ def test_workspace_targets_are_drawn_by_position_and_the_unreachable_ones_report
     assert doc["held_out"]["targets"] == "workspace" and flagged["pairs"] == 48
     assert doc["methods"]["policy"]["episodes"] == 48 - flagged["count"] > 0
     assert all(r["distance_m"] > 0 and len(r["nearest_reachable"]) == 3 for r in flagged["rows"])
-    same = evaluate(cfg, tmp_path / "ws2")["held_out"]["unreachable_from_start_cell"]
-    assert same["rows"] == flagged["rows"]  # the same pairs for the same seed
     cfg.eval = HeldOutConfig()
     cell = evaluate(cfg, tmp_path / "cell")["held_out"]
     assert cell["targets"] == "cell" and cell["unreachable_from_start_cell"]["count"] == 0

@@ -11,27 +11,27 @@ import pytest
 
 optuna = pytest.importorskip("optuna")
 
-TINY = ["experiment=smoke", "env.num_envs=64", "algo.frames_per_batch=2048", "total_frames=6144",
+TINY = ["experiment=smoke", "env.num_envs=64", "algo.frames_per_batch=2048", "total_frames=4096",
         "eval_episodes=8", "eval_targets=[cell]", "checkpoint_every=1", "export_formats=[]"]  # fmt: skip
 
 
-def test_two_trials_train_report_and_the_best_is_recorded(tmp_path):
+def test_trials_train_report_and_add_to_one_study(tmp_path):
     from ur10rl.cli.tune import main
 
-    main(["--trials", "2", "--out", str(tmp_path), "--pruner", "none", "--", *TINY])
+    main(["--trials", "1", "--out", str(tmp_path), "--pruner", "none", "--", *TINY])
+    main(["--trials", "1", "--out", str(tmp_path), "--pruner", "none", "--", *TINY])  # adds to the study
     summary = json.loads((tmp_path / "study.json").read_text())
-    assert summary["complete"] == 2 and summary["best"]["run_dir"].startswith(str(tmp_path))
+    assert summary["complete"] == summary["trials"] == 2 and summary["best"]["run_dir"].startswith(
+        str(tmp_path)
+    )
     study = optuna.load_study(study_name="ur10rl", storage=summary["storage"])
     for t in study.trials:
         run = Path(t.user_attrs["run_dir"])
         assert (run / "checkpoint.pt").is_file() and (run / "eval.json").is_file()
-        assert 0.0 <= t.value <= 1.0 and len(t.intermediate_values) == 3  # one report per iteration
+        assert 0.0 <= t.value <= 1.0 and len(t.intermediate_values) == 2  # one report per iteration
         drawn = json.loads((run / "overrides.json").read_text())
         assert any(d.startswith("algo.lr=") for d in drawn)
         assert t.params["algo.lr"] == pytest.approx(float(next(d for d in drawn if "algo.lr=" in d)[8:]))
-    # the same command again adds trials to the same study
-    main(["--trials", "1", "--out", str(tmp_path), "--pruner", "none", "--", *TINY])
-    assert json.loads((tmp_path / "study.json").read_text())["trials"] == 3
 
 
 def test_a_pruned_trial_stops_with_its_checkpoint_written(tmp_path, monkeypatch):

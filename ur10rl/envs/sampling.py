@@ -38,6 +38,14 @@ _SHOULDER_MARGIN = 0.6  # rad beyond a quarter turn on each side of a shoulder b
 _POSITION_TRIES = 4  # Cartesian candidates per start and round (about half land where the cell reaches)
 
 
+def _first_hit(ok: Tensor, k: int) -> tuple[Tensor, Tensor]:
+    """For k owners of ``_POSITION_TRIES`` candidates each (ok (k x tries,) bool): (has (k,) bool, the
+    index of each owner's first good candidate (k,))."""
+    hit = ok.reshape(k, _POSITION_TRIES)
+    first = hit.to(torch.uint8).argmax(-1)
+    return hit.any(-1), torch.arange(k, device=ok.device) * _POSITION_TRIES + first
+
+
 @dataclass(frozen=True)
 class WorkspaceTargets:
     """Targets drawn by position (``task.workspace_targets``): ``share`` of them, uniform in Cartesian
@@ -288,9 +296,7 @@ class ReachSampler:
                 r = reachable(self.kin, q_start[todo][owner[idx]], cand[idx], min_mu=w.min_mu,
                               max_kappa=w.max_kappa, clearance=w.clearance, grid=w.grid, rows=64)  # fmt: skip
                 ok[idx], goal[idx] = r.ok, r.q.to(q_start.dtype)
-            hit = ok.reshape(k, _POSITION_TRIES)
-            has, first = hit.any(-1), hit.to(torch.uint8).argmax(-1)
-            pick = torch.arange(k, device=dev) * _POSITION_TRIES + first
+            has, pick = _first_hit(ok, k)
             q_target[todo[has]], target[todo[has]] = goal[pick[has]], cand[pick[has]]
             todo = todo[~has]
             if todo.numel() == 0:
@@ -302,7 +308,8 @@ class ReachSampler:
     def workspace_positions(self, tcp_start: Tensor, generator: torch.Generator) -> Tensor:
         """One target (n, 3) m per start TCP (n, 3), the way a user gives them: uniform in Cartesian
         space over the workspace shell (z >= ``min_tcp_height``, some configuration of any cell within
-        the limits and free of self-collision reaches it: ``cells.reachable`` with no start), at least
+        the limits and free of self-collision reaches it: ``cells.reachable`` with no start, on the
+        coarse ``WorkspaceTargets.grid``), at least
         ``min_target_distance`` from the start TCP. Whether the start's cell reaches it is not asked:
         that is what an evaluation on them measures."""
         n, kin = tcp_start.shape[0], self.kin
@@ -316,11 +323,10 @@ class ReachSampler:
             idx = keep.nonzero().squeeze(-1)
             ok = torch.zeros(owner.numel(), dtype=torch.bool, device=todo.device)
             if idx.numel():
-                free = reachable(kin, None, cand[idx], min_mu=0.0, max_kappa=float("inf"), clearance=0.0)
+                free = reachable(kin, None, cand[idx], min_mu=0.0, max_kappa=float("inf"), clearance=0.0,
+                                 grid=self.workspace.grid, rows=64)  # fmt: skip
                 ok[idx] = free.ok
-            hit = ok.reshape(k, _POSITION_TRIES)
-            has, first = hit.any(-1), hit.to(torch.uint8).argmax(-1)
-            pick = torch.arange(k, device=todo.device) * _POSITION_TRIES + first
+            has, pick = _first_hit(ok, k)
             target[todo[has]] = cand[pick[has]]
             todo = todo[~has]
             if todo.numel() == 0:

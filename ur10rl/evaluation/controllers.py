@@ -26,6 +26,7 @@ from ur10rl.kinematics import Kinematics
 __all__ = [
     "ClassicalPlanner",
     "Controller",
+    "GoalRecord",
     "Guarded",
     "ModuleController",
     "StepCommand",
@@ -126,7 +127,27 @@ def guarded(
     return Guarded(command, safety_filter, enforce, acceleration)
 
 
-class ClassicalPlanner:
+class GoalRecord:
+    """Which targets a planner found a goal for, over every episode so far (``planned_for``)."""
+
+    def __init__(self) -> None:
+        self._solved: dict[tuple[float, ...], bool] = {}  # float32 target -> a goal was found
+
+    @staticmethod
+    def _key(target: Tensor) -> tuple[float, ...]:
+        return tuple(target.float().tolist())
+
+    def _record(self, targets: Tensor, found: Tensor) -> None:
+        for t, ok in zip(targets.cpu(), found.cpu().tolist(), strict=True):
+            self._solved[self._key(t)] = bool(ok)
+
+    def planned_for(self, targets: Tensor) -> Tensor:
+        """(M,) bool: whether the latest solve for each target (M, 3) m found a goal (True if never
+        solved: an episode that ended before its first command had nothing to plan)."""
+        return torch.tensor([self._solved.get(self._key(t), True) for t in targets.cpu()], dtype=torch.bool)
+
+
+class ClassicalPlanner(GoalRecord):
     """Algorithm 1's IK goal for each target, then motion toward it (a ``Command``, unfiltered).
 
     Goals are solved when a row's target changes (the first call of an episode), seeded with the
@@ -141,20 +162,11 @@ class ClassicalPlanner:
     """
 
     def __init__(self, kin: Kinematics, cfg: ClassicalConfig, dt: float) -> None:
+        super().__init__()
         self.kin, self.cfg, self.dt = kin, cfg, float(dt)
         self.target: Tensor | None = None
         self.goal: Tensor | None = None
         self.planned: Tensor | None = None
-        self._solved: dict[tuple[float, ...], bool] = {}  # float32 target -> a goal was found
-
-    @staticmethod
-    def _key(target: Tensor) -> tuple[float, ...]:
-        return tuple(target.float().tolist())
-
-    def planned_for(self, targets: Tensor) -> Tensor:
-        """(M,) bool: whether the latest solve for each target (M, 3) m found a goal (True if never
-        solved: an episode that ended before its first command had nothing to plan)."""
-        return torch.tensor([self._solved.get(self._key(t), True) for t in targets.cpu()], dtype=torch.bool)
 
     def _plan(self, q: Tensor, target: Tensor) -> None:
         from ur10rl.kinematics import solve_ik
@@ -170,8 +182,7 @@ class ClassicalPlanner:
             self.goal[new] = torch.where(res.ok.unsqueeze(-1), res.q.double(), q[new])
             self.planned[new] = res.ok
             self.target[new] = target[new]
-            for t, ok in zip(target[new].cpu(), res.ok.cpu().tolist(), strict=True):
-                self._solved[self._key(t)] = bool(ok)
+            self._record(target[new], res.ok)
 
     @torch.no_grad()
     def __call__(self, q: Tensor, qd: Tensor, target: Tensor, qd_prev: Tensor | None = None) -> Tensor:

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ur10rl.evaluation.controllers import GoalRecord
 from ur10rl.kinematics import Kinematics
 
 __all__ = ["TimeOptimalPlanner"]
@@ -30,7 +31,7 @@ __all__ = ["TimeOptimalPlanner"]
 _JERK = 1.0e4  # rad/s^3: effectively unbounded (speedJ bounds the acceleration, not the jerk)
 
 
-class TimeOptimalPlanner:
+class TimeOptimalPlanner(GoalRecord):
     """Args:
     kin: the arm (float64); thresholds: Algorithm 5's numbers (``EmergencyThresholds``); dt: the
     control period, s; max_speed: rad/s per joint (the robot's limits cap it); acceleration:
@@ -47,6 +48,7 @@ class TimeOptimalPlanner:
     ) -> None:
         from ruckig import InputParameter, OutputParameter, Ruckig, Synchronization
 
+        super().__init__()
         self.kin, self.th, self.dt, self.clearance = kin, thresholds, float(dt), float(clearance)
         self.speed = kin.qd_max.double().clamp(max=max_speed).numpy()
         self.acceleration = float(acceleration)
@@ -59,15 +61,6 @@ class TimeOptimalPlanner:
         self.target: Tensor | None = None
         self.goal: Tensor | None = None
         self.planned: Tensor | None = None
-        self._solved: dict[tuple[float, ...], bool] = {}
-
-    @staticmethod
-    def _key(target: Tensor) -> tuple[float, ...]:
-        return tuple(target.float().tolist())
-
-    def planned_for(self, targets: Tensor) -> Tensor:
-        """(M,) bool, as ``ClassicalPlanner.planned_for``."""
-        return torch.tensor([self._solved.get(self._key(t), True) for t in targets.cpu()], dtype=torch.bool)
 
     def _goals(self, q: Tensor, target: Tensor) -> tuple[Tensor, Tensor]:
         """(goal (K, 6) rad, found (K,)) for arms at q (K, 6) and targets (K, 3) m."""
@@ -99,8 +92,7 @@ class TimeOptimalPlanner:
         if bool(new.any()):
             self.goal[new], self.planned[new] = self._goals(q[new], target[new])
             self.target[new] = target[new]
-            for t, ok in zip(target[new].cpu(), self.planned[new].cpu().tolist(), strict=True):
-                self._solved[self._key(t)] = bool(ok)
+            self._record(target[new], self.planned[new])
 
     @torch.no_grad()
     def __call__(self, q: Tensor, qd: Tensor, target: Tensor, qd_prev: Tensor | None = None) -> Tensor:
