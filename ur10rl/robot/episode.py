@@ -146,9 +146,8 @@ class EpisodeResult:
     final_qd: list[float] | None = None
     monitor_events: list[dict[str, Any]] = field(default_factory=list)
     ended_at: float | None = None  # time.monotonic() when the outcome was decided
-    requested_target: list[float] | None = (
-        None  # the target asked for, where unreachable="nearest" replaced it
-    )
+    # the target asked for, where unreachable="nearest" replaced it by the nearest reachable point
+    requested_target: list[float] | None = None
 
     @property
     def success(self) -> bool:
@@ -210,7 +209,7 @@ class EpisodeSettings:
         start: (6,) rad to moveJ to first (None: where the arm is), at move_speed rad/s and
             move_acceleration rad/s^2.
         unreachable: a target no admissible configuration of the start's singularity-free cell
-            reaches (``cells.nearest_reachable``, checked before any motion): "refuse" ends the
+            reaches (``safety.targets.check_targets``, checked before any motion): "refuse" ends the
             episode ``UNREACHABLE`` with one line naming the target, the cell and the nearest
             reachable point; "nearest" goes to that point instead (``EpisodeResult.requested_target``
             keeps the target asked for); "allow" skips the check.
