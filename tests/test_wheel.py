@@ -95,7 +95,7 @@ def test_the_wheel_trains_in_a_fresh_venv_outside_the_checkout(wheel, tmp_path):
                            check=True).stdout.split()  # fmt: skip
     assert where[0].startswith(str(site)) and where[1] == str(site / "ur10rl" / "_data"), where
     args = ["experiment=smoke", "env.num_envs=64", "algo.frames_per_batch=2048", "total_frames=4096",
-            "eval_episodes=8", "export_formats=[pt]", "hydra.run.dir=run"]  # fmt: skip
+            "eval_episodes=8", "eval_targets=[cell]", "export_formats=[pt]", "hydra.run.dir=run"]  # fmt: skip
     out = subprocess.run([fresh / "bin" / "ur10rl-train", *args], cwd=work, env=env, capture_output=True,
                          text=True, timeout=600)  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]

@@ -82,7 +82,7 @@ def test_smoke_run_end_to_end_and_resume(tmp_path):
     state = load_checkpoint(run)
     assert state["trainer"]["frames"] == 6144 and state["trainer"]["iteration"] == 3
     # resume: counters and curriculum continue from the checkpoint
-    resumed = train(composed([*TINY, "total_frames=10240", f"resume={run}"]), run)
+    resumed = train(composed([*TINY, "total_frames=10240", f"resume={run}", "eval_targets=[cell]"]), run)
     state2 = load_checkpoint(run)
     assert not (run / "metrics" / "texts" / "hparams1.txt").exists()  # a resumed run logs no new hparams
     assert state2["trainer"]["frames"] == 10240 and state2["trainer"]["iteration"] == 5
