@@ -38,14 +38,6 @@ _SHOULDER_MARGIN = 0.6  # rad beyond a quarter turn on each side of a shoulder b
 _POSITION_TRIES = 4  # Cartesian candidates per start and round (about half land where the cell reaches)
 
 
-def _first_hit(ok: Tensor, k: int) -> tuple[Tensor, Tensor]:
-    """For k owners of ``_POSITION_TRIES`` candidates each (ok (k x tries,) bool): (has (k,) bool, the
-    index of each owner's first good candidate (k,))."""
-    hit = ok.reshape(k, _POSITION_TRIES)
-    first = hit.to(torch.uint8).argmax(-1)
-    return hit.any(-1), torch.arange(k, device=ok.device) * _POSITION_TRIES + first
-
-
 @dataclass(frozen=True)
 class WorkspaceTargets:
     """Targets drawn by position (``task.workspace_targets``): ``share`` of them, uniform in Cartesian
@@ -269,6 +261,43 @@ class ReachSampler:
         z = self.min_tcp_height + u[:, 2] * (top - self.min_tcp_height)
         return torch.stack([r * torch.cos(turn), r * torch.sin(turn), z], -1)
 
+    def _by_position(
+        self, tcp_start: Tensor, radius: float | None, generator: torch.Generator, rounds: int, accept,
+    ) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
+        """The draw of targets by position: per start and round ``_POSITION_TRIES`` candidates
+        (``_box``) at least ``min_target_distance`` from its TCP (and within ``radius`` if set) go to
+        ``accept(rows, cand)`` -> (ok (M,) bool, configuration (M, 6)), ``rows`` the starts they are
+        for; each start takes its first accepted one. Returns (target (n, 3), its configuration
+        (n, 6), found (n,) bool), garbage where not found in ``rounds`` rounds."""
+        n, dev = tcp_start.shape[0], tcp_start.device
+        target = torch.empty_like(tcp_start)
+        goal = torch.empty(n, 6, dtype=tcp_start.dtype, device=dev)
+        todo = torch.arange(n, device=dev)
+        for _ in range(rounds):
+            k = todo.numel()
+            owner = todo.repeat_interleave(_POSITION_TRIES)
+            centre = tcp_start[owner]
+            cand = self._box(centre, radius, owner.numel(), generator)
+            dist = (cand - centre).norm(dim=-1)
+            keep = (dist >= self.min_target_distance) & (cand[:, 2] >= self.min_tcp_height)
+            if radius is not None:
+                keep &= dist <= radius
+            idx = keep.nonzero().squeeze(-1)
+            ok = torch.zeros(owner.numel(), dtype=torch.bool, device=dev)
+            cand_goal = torch.empty(owner.numel(), 6, dtype=tcp_start.dtype, device=dev)
+            if idx.numel():
+                ok[idx], cand_goal[idx] = accept(owner[idx], cand[idx])
+            hit = ok.reshape(k, _POSITION_TRIES)
+            has = hit.any(-1)
+            pick = torch.arange(k, device=dev) * _POSITION_TRIES + hit.to(torch.uint8).argmax(-1)
+            target[todo[has]], goal[todo[has]] = cand[pick[has]], cand_goal[pick[has]]
+            todo = todo[~has]
+            if todo.numel() == 0:
+                break
+        found = torch.ones(n, dtype=torch.bool, device=dev)
+        found[todo] = False
+        return target, goal, found
+
     def _positions_in_cell(
         self, q_start: Tensor, tcp_start: Tensor, radius: float | None, generator: torch.Generator,
         rounds: int,
@@ -277,61 +306,34 @@ class ReachSampler:
         (within ``radius`` of the start TCP, else over the workspace), kept where some configuration of
         the start's cell that is NORMAL at rest and free of contact reaches it (``cells.reachable``
         on a coarse grid, ``WorkspaceTargets.grid``); that configuration is the target's."""
-        n, dev, w = q_start.shape[0], q_start.device, self.workspace
-        q_target, target = torch.empty_like(q_start), torch.empty_like(tcp_start)
-        todo = torch.arange(n, device=dev)
-        for _ in range(rounds):
-            k = todo.numel()
-            owner = torch.arange(k, device=dev).repeat_interleave(_POSITION_TRIES)
-            centre = tcp_start[todo][owner]
-            cand = self._box(centre, radius, owner.numel(), generator)
-            dist = (cand - centre).norm(dim=-1)
-            keep = (dist >= self.min_target_distance) & (cand[:, 2] >= self.min_tcp_height)
-            if radius is not None:
-                keep &= dist <= radius
-            idx = keep.nonzero().squeeze(-1)
-            ok = torch.zeros(owner.numel(), dtype=torch.bool, device=dev)
-            goal = torch.empty(owner.numel(), 6, dtype=q_start.dtype, device=dev)
-            if idx.numel():
-                r = reachable(self.kin, q_start[todo][owner[idx]], cand[idx], min_mu=w.min_mu,
-                              max_kappa=w.max_kappa, clearance=w.clearance, grid=w.grid, rows=64)  # fmt: skip
-                ok[idx], goal[idx] = r.ok, r.q.to(q_start.dtype)
-            has, pick = _first_hit(ok, k)
-            q_target[todo[has]], target[todo[has]] = goal[pick[has]], cand[pick[has]]
-            todo = todo[~has]
-            if todo.numel() == 0:
-                break
-        found = torch.ones(n, dtype=torch.bool, device=dev)
-        found[todo] = False
+        w = self.workspace
+
+        def in_cell(rows: Tensor, cand: Tensor) -> tuple[Tensor, Tensor]:
+            r = reachable(self.kin, q_start[rows], cand, min_mu=w.min_mu, max_kappa=w.max_kappa,
+                          clearance=w.clearance, grid=w.grid, rows=64)  # fmt: skip
+            return r.ok, r.q.to(q_start.dtype)
+
+        target, q_target, found = self._by_position(tcp_start, radius, generator, rounds, in_cell)
         return q_target, target, found
 
     def workspace_positions(self, tcp_start: Tensor, generator: torch.Generator) -> Tensor:
         """One target (n, 3) m per start TCP (n, 3), the way a user gives them: uniform in Cartesian
         space over the workspace shell (z >= ``min_tcp_height``, some configuration of any cell within
         the limits and free of self-collision reaches it: ``cells.reachable`` with no start, on the
-        coarse ``WorkspaceTargets.grid``), at least
-        ``min_target_distance`` from the start TCP. Whether the start's cell reaches it is not asked:
-        that is what an evaluation on them measures."""
-        n, kin = tcp_start.shape[0], self.kin
-        target = torch.empty_like(tcp_start)
-        todo = torch.arange(n, device=tcp_start.device)
-        for _ in range(_MAX_ROUNDS):
-            k = todo.numel()
-            owner = torch.arange(k, device=todo.device).repeat_interleave(_POSITION_TRIES)
-            cand = self._box(None, None, owner.numel(), generator)
-            keep = (cand - tcp_start[todo][owner]).norm(dim=-1) >= self.min_target_distance
-            idx = keep.nonzero().squeeze(-1)
-            ok = torch.zeros(owner.numel(), dtype=torch.bool, device=todo.device)
-            if idx.numel():
-                free = reachable(kin, None, cand[idx], min_mu=0.0, max_kappa=float("inf"), clearance=0.0,
-                                 grid=self.workspace.grid, rows=64)  # fmt: skip
-                ok[idx] = free.ok
-            has, pick = _first_hit(ok, k)
-            target[todo[has]] = cand[pick[has]]
-            todo = todo[~has]
-            if todo.numel() == 0:
-                return target
-        raise RuntimeError(f"could not sample {n} workspace targets in {_MAX_ROUNDS} rounds")
+        coarse ``WorkspaceTargets.grid``), at least ``min_target_distance`` from the start TCP.
+        Whether the start's cell reaches it is not asked: that is what an evaluation on them measures."""
+
+        def in_shell(rows: Tensor, cand: Tensor) -> tuple[Tensor, Tensor]:
+            r = reachable(self.kin, None, cand, min_mu=0.0, max_kappa=float("inf"), clearance=0.0,
+                          grid=self.workspace.grid, rows=64)  # fmt: skip
+            return r.ok, r.q.to(tcp_start.dtype)
+
+        target, _, found = self._by_position(tcp_start, None, generator, _MAX_ROUNDS, in_shell)
+        if not bool(found.all()):
+            raise RuntimeError(
+                f"could not sample {tcp_start.shape[0]} workspace targets in {_MAX_ROUNDS} rounds"
+            )
+        return target
 
     def _configurations_in_cell(
         self, q_start: Tensor, tcp_start: Tensor, radius: float | None, generator: torch.Generator,

@@ -26,7 +26,7 @@ from ur10rl.kinematics import Kinematics
 __all__ = [
     "ClassicalPlanner",
     "Controller",
-    "GoalRecord",
+    "GoalPlanner",
     "Guarded",
     "ModuleController",
     "StepCommand",
@@ -127,19 +127,37 @@ def guarded(
     return Guarded(command, safety_filter, enforce, acceleration)
 
 
-class GoalRecord:
-    """Which targets a planner found a goal for, over every episode so far (``planned_for``)."""
+class GoalPlanner:
+    """A goal configuration per arm, solved when a row's target changes (the first call of an episode;
+    ``_goals``, the subclass's), and which targets got one over every episode so far (``planned_for``):
+    ``goal`` (B, 6) rad, ``planned`` (B,) bool (False: no goal, the arm holds still)."""
 
     def __init__(self) -> None:
+        self.target: Tensor | None = None
+        self.goal: Tensor | None = None
+        self.planned: Tensor | None = None
         self._solved: dict[tuple[float, ...], bool] = {}  # float32 target -> a goal was found
 
     @staticmethod
     def _key(target: Tensor) -> tuple[float, ...]:
         return tuple(target.float().tolist())
 
-    def _record(self, targets: Tensor, found: Tensor) -> None:
-        for t, ok in zip(targets.cpu(), found.cpu().tolist(), strict=True):
-            self._solved[self._key(t)] = bool(ok)
+    def _goals(self, q: Tensor, target: Tensor) -> tuple[Tensor, Tensor]:
+        """(goal (K, 6) rad, q where none; found (K,)) for arms at q (K, 6) and targets (K, 3) m."""
+        raise NotImplementedError
+
+    def _plan(self, q: Tensor, target: Tensor) -> None:
+        """Goals for the rows whose target changed; q (B, 6), target (B, 3), float64."""
+        if self.target is None or self.target.shape != target.shape:
+            self.target = torch.full_like(target, float("nan"))
+            self.goal = torch.zeros_like(q)
+            self.planned = torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
+        new = (self.target != target).any(-1)
+        if bool(new.any()):
+            self.goal[new], self.planned[new] = self._goals(q[new], target[new])
+            self.target[new] = target[new]
+            for t, ok in zip(target[new].cpu(), self.planned[new].cpu().tolist(), strict=True):
+                self._solved[self._key(t)] = bool(ok)
 
     def planned_for(self, targets: Tensor) -> Tensor:
         """(M,) bool: whether the latest solve for each target (M, 3) m found a goal (True if never
@@ -147,7 +165,7 @@ class GoalRecord:
         return torch.tensor([self._solved.get(self._key(t), True) for t in targets.cpu()], dtype=torch.bool)
 
 
-class ClassicalPlanner(GoalRecord):
+class ClassicalPlanner(GoalPlanner):
     """Algorithm 1's IK goal for each target, then motion toward it (a ``Command``, unfiltered).
 
     Goals are solved when a row's target changes (the first call of an episode), seeded with the
@@ -164,29 +182,16 @@ class ClassicalPlanner(GoalRecord):
     def __init__(self, kin: Kinematics, cfg: ClassicalConfig, dt: float) -> None:
         super().__init__()
         self.kin, self.cfg, self.dt = kin, cfg, float(dt)
-        self.target: Tensor | None = None
-        self.goal: Tensor | None = None
-        self.planned: Tensor | None = None
 
-    def _plan(self, q: Tensor, target: Tensor) -> None:
+    def _goals(self, q: Tensor, target: Tensor) -> tuple[Tensor, Tensor]:
         from ur10rl.kinematics import solve_ik
 
-        q, target = q.double(), target.double()
-        if self.target is None or self.target.shape != target.shape:
-            self.target = torch.full_like(target, float("nan"))
-            self.goal = torch.zeros_like(q)
-            self.planned = torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
-        new = (self.target != target).any(-1)
-        if bool(new.any()):
-            res = solve_ik(self.kin, target[new], q_seed=q[new])
-            self.goal[new] = torch.where(res.ok.unsqueeze(-1), res.q.double(), q[new])
-            self.planned[new] = res.ok
-            self.target[new] = target[new]
-            self._record(target[new], res.ok)
+        res = solve_ik(self.kin, target, q_seed=q)
+        return torch.where(res.ok.unsqueeze(-1), res.q.double(), q), res.ok
 
     @torch.no_grad()
     def __call__(self, q: Tensor, qd: Tensor, target: Tensor, qd_prev: Tensor | None = None) -> Tensor:
-        self._plan(q, target)
+        self._plan(q.double(), target.double())
         qd_max = self.kin.qd_max.double().clamp(max=self.cfg.max_speed)
         qx = q.double()
         err = self.goal - qx

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ur10rl.evaluation.controllers import GoalRecord
+from ur10rl.evaluation.controllers import GoalPlanner
 from ur10rl.kinematics import Kinematics
 
 __all__ = ["TimeOptimalPlanner"]
@@ -31,7 +31,7 @@ __all__ = ["TimeOptimalPlanner"]
 _JERK = 1.0e4  # rad/s^3: effectively unbounded (speedJ bounds the acceleration, not the jerk)
 
 
-class TimeOptimalPlanner(GoalRecord):
+class TimeOptimalPlanner(GoalPlanner):
     """Args:
     kin: the arm (float64); thresholds: Algorithm 5's numbers (``EmergencyThresholds``); dt: the
     control period, s; max_speed: rad/s per joint (the robot's limits cap it); acceleration:
@@ -58,9 +58,8 @@ class TimeOptimalPlanner(GoalRecord):
         self._inp.max_velocity = self.speed.tolist()
         self._inp.max_acceleration = [self.acceleration] * 6
         self._inp.max_jerk = [_JERK] * 6
-        self.target: Tensor | None = None
-        self.goal: Tensor | None = None
-        self.planned: Tensor | None = None
+        self._inp.current_acceleration = [0.0] * 6  # speedJ's ramp: the arm is not measured accelerating
+        self._inp.target_velocity = [0.0] * 6  # the goal at rest
 
     def _goals(self, q: Tensor, target: Tensor) -> tuple[Tensor, Tensor]:
         """(goal (K, 6) rad, found (K,)) for arms at q (K, 6) and targets (K, 3) m."""
@@ -83,17 +82,6 @@ class TimeOptimalPlanner(GoalRecord):
         goal[:, 5] = q[:, 5]
         return torch.where(found.unsqueeze(-1), goal, q), found
 
-    def _plan(self, q: Tensor, target: Tensor) -> None:
-        if self.target is None or self.target.shape != target.shape:
-            self.target = torch.full_like(target, float("nan"))
-            self.goal = torch.zeros_like(q)
-            self.planned = torch.zeros(q.shape[0], dtype=torch.bool, device=q.device)
-        new = (self.target != target).any(-1)
-        if bool(new.any()):
-            self.goal[new], self.planned[new] = self._goals(q[new], target[new])
-            self.target[new] = target[new]
-            self._record(target[new], self.planned[new])
-
     @torch.no_grad()
     def __call__(self, q: Tensor, qd: Tensor, target: Tensor, qd_prev: Tensor | None = None) -> Tensor:
         from ruckig import Result
@@ -106,8 +94,7 @@ class TimeOptimalPlanner(GoalRecord):
         inp, otg, res = self._inp, self._otg, self._out
         for i in np.flatnonzero(planned):
             inp.current_position, inp.current_velocity = pos[i].tolist(), vel[i].tolist()
-            inp.current_acceleration = [0.0] * 6
-            inp.target_position, inp.target_velocity = goal[i].tolist(), [0.0] * 6
+            inp.target_position = goal[i].tolist()
             if otg.update(inp, res) in (Result.Working, Result.Finished):
                 out[i] = res.new_velocity
         return torch.from_numpy(out).to(q.dtype).to(q.device)

@@ -248,6 +248,11 @@ _REFERENCE_TOL = 1.0e-3  # m: the sampled reference calls a target reachable wit
 _SHRINK = (0.5, 0.2, 0.08, 0.03, 0.01)  # local search rounds: spread / the distance still to go
 
 
+def _in(cells: SingularityCells, q: Tensor, cell: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
+    """(M,) bool: configurations q (M, 6) in cell ``cell`` (3,) and within the limits lo / hi (rad)."""
+    return (cells.index(q) == cell).all(-1) & ((q >= lo) & (q <= hi)).all(-1)
+
+
 def _cloud(kin, capsules, cells: SingularityCells, cell: Tensor, samples: int, seed: int, admit: dict):
     """Admissible configurations (M, 6) of cell ``cell`` (3,) at q1 = 0 and their tool0 radius from
     the base axis and height (M, 2) m: ``samples`` seeded draws (``SingularityCells.draw``), kept
@@ -257,7 +262,7 @@ def _cloud(kin, capsules, cells: SingularityCells, cell: Tensor, samples: int, s
     lo, hi = kin.q_min.double(), kin.q_max.double()
     q = cells.draw(cell.expand(samples, 3), u, lo, hi)
     q[:, 0] = 0.0
-    q = q[(cells.index(q) == cell).all(-1) & ((q >= lo) & (q <= hi)).all(-1)]
+    q = q[_in(cells, q, cell, lo, hi)]
     fine, _ = _admissible(kin, capsules, q.to(kin.dtype), **admit)
     q = q[fine]
     return q, _rz(kin, q)
@@ -277,7 +282,7 @@ def _refine(kin, capsules, cells, cell, q, t_rz, m: int, spread: Tensor, gen, ad
     noise = torch.randn(q.shape[0], m, 6, generator=gen, dtype=torch.float64)
     noise[..., 0] = noise[..., 5] = 0.0
     cand = (q.unsqueeze(1) + spread[:, None, None] * noise).reshape(-1, 6)
-    keep = (cells.index(cand) == cell).all(-1) & ((cand >= lo) & (cand <= hi)).all(-1)
+    keep = _in(cells, cand, cell, lo, hi)
     keep[keep.clone()], _ = _admissible(kin, capsules, cand[keep].to(kin.dtype), **admit)
     d = (_rz(kin, cand) - t_rz.repeat_interleave(m, 0)).norm(dim=-1)
     near, at = torch.where(keep, d, torch.inf).reshape(-1, m).min(-1)
@@ -324,9 +329,10 @@ def nearest_reachable(
     nearest (radius, height) point; rounds of local search about it (``local`` perturbations of
     q2..q5 each, the spread shrinking from half the distance to 1 % of it) move it closer. Every
     answer is an admissible configuration of the cell (limits, metrics, capsules), returned in ``q``
-    with the point as its FK, turned to the target's azimuth. A sampled method: the distance is an
-    upper bound of the true one, within millimetres of a 16x denser cloud
-    (tests/kinematics/test_cells.py measures it).
+    with the point as its FK, turned to the target's azimuth; then ``steps`` bisection steps from
+    the target toward it. A sampled method: the distance is an upper bound of the true one
+    (``scripts/cell_reachability.py --reference`` compares a 16x denser cloud; the test checks that
+    no independent draw of the cell comes nearer by more than 1 cm).
 
     Args:
         kin, q_start (B, 6) rad, target (B, 3) m (Base frame), min_mu, max_kappa, clearance, grid:
@@ -375,10 +381,9 @@ def nearest_reachable(
         best[:, 0] = torch.remainder(azimuth - torch.atan2(p0[:, 1], p0[:, 0]) + _PI, 2 * _PI) - _PI
         q[mine] = best
         point[mine] = kin.position(best.to(kin.dtype)).double()
-    if reference:
-        distance = (point - target).norm(dim=-1)
-        reach = Reach(distance <= _REFERENCE_TOL, q.to(kin.dtype), reach.cell)
-    else:
+    if not reference:
         _bisect(kin, q_start[rows], target[rows], point, q, rows, steps, grid, admit)
     distance = (point - target).norm(dim=-1)
+    if reference:
+        reach = Reach(distance <= _REFERENCE_TOL, q.to(kin.dtype), reach.cell)
     return Nearest(point.to(kin.dtype), distance.to(kin.dtype), q.to(kin.dtype), reach, target.to(kin.dtype))
