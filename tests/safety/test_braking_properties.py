@@ -4,13 +4,14 @@ Each hypothesis example drives a batch of arms (``ARMS``) from random safe confi
 ``PERIODS`` policy periods: first random commands (so the arms move at random velocities), then an
 adversarial mix per arm: full speed into the singularity (against the gradient of mu), into the
 nearest joint limit, into self-collision (against the gradient of the capsule clearance), bang-bang
-reversals, and random commands. Every command goes through the filter; the plant follows it with a
+reversals, the elbow or the wrist straight at its singularity (sin q3 or sin q5 = 0), and random
+commands. Every command goes through the filter; the plant follows it with a
 drawn acceleration (2-10 rad/s^2) and latency (0-2 cycles), integrated every controller cycle, and
 every cycle's state is judged:
 
 - never past a joint limit;
 - never below mu = 0.005 (Algorithm 5's emergency stop), never in its critical band faster than
-  qd_stop, never above kappa = 500 (kappa at the end of each period);
+  qd_stop (mu and kappa), never above kappa = 500;
 - never a cell change (no factor of det J changes sign);
 - never a collision with itself or the mounting surface (capsule clearance >= ``CONTACT_M``, where
   PyBullet would report a contact).
@@ -75,7 +76,7 @@ def safe_starts(n: int, g: torch.Generator, capsules) -> torch.Tensor:
 
 def adversarial(mode: torch.Tensor, q: torch.Tensor, t: int, g: torch.Generator, capsules) -> torch.Tensor:
     """(N, 6) rad/s commands, each arm by its mode (0 random, 1 singularity, 2 limit, 3 collision, 4
-    bang-bang), at or beyond the speed limits (the filter scales them)."""
+    bang-bang, 5 elbow, 6 wrist), at or beyond the speed limits (the filter scales them)."""
     n = q.shape[0]
     vmax = KIN.qd_max
     rand = (torch.rand(n, 6, generator=g, dtype=torch.float64) * 2 - 1) * vmax * 1.5
@@ -88,7 +89,12 @@ def adversarial(mode: torch.Tensor, q: torch.Tensor, t: int, g: torch.Generator,
     (grad_c,) = torch.autograd.grad(capsules.clearance(x).sum(), x)
     into_collision = -grad_c / grad_c.norm(dim=-1, keepdim=True).clamp_min(1e-12) * 4.0
     bang = vmax * (1.0 if t % 2 else -1.0) * torch.sign(rand)
-    choices = torch.stack([rand, into_singular, into_limit, into_collision, bang], 1)
+    # the elbow or the wrist straight at sin q = 0 at full speed, the other joints random: kappa rises
+    # steeply on the way, and the arm may have to brake from full speed into it
+    toward_zero = -torch.sign(torch.sin(2.0 * q)) * vmax * 1.2  # d sin^2 q / dq = sin 2q
+    into_elbow, into_wrist = rand.clone(), rand.clone()
+    into_elbow[:, 2], into_wrist[:, 4] = toward_zero[:, 2], toward_zero[:, 4]
+    choices = torch.stack([rand, into_singular, into_limit, into_collision, bang, into_elbow, into_wrist], 1)
     return choices[torch.arange(n), mode]
 
 
@@ -111,7 +117,7 @@ def test_the_filter_keeps_a_lagging_arm_safe(rig, seed, accel, latency):
         a = torch.full((n,), float(accel), dtype=torch.float64)
     lat = torch.randint(0, 3, (n,), generator=g) if latency == "random" else torch.full((n,), int(latency))
     bound = torch.minimum(a.unsqueeze(-1), KIN.qdd_max)
-    mode = torch.randint(0, 5, (n,), generator=g)
+    mode = torch.randint(0, 7, (n,), generator=g)
     s3, s5, gf = KIN.module.det_factors(q)
     signs = torch.stack([torch.sign(s3), torch.sign(s5), torch.sign(gf)], -1)
     f.reset()
@@ -133,12 +139,9 @@ def test_the_filter_keeps_a_lagging_arm_safe(rig, seed, accel, latency):
         now = torch.stack([torch.sign(c3), torch.sign(c5), torch.sign(cg)], -1)
         worst["cell"] += int((now != signs.unsqueeze(1)).any(-1).any(-1).sum())
         worst["collision"] += int((capsules.clearance(states).reshape(n, -1) < CONTACT_M).any(-1).sum())
-        end = KIN.metrics(q_k[:, -1])
-        fast_end = speed[:, -1] > TH.qd_stop
-        bad_kappa = (end.condition_number > TH.kappa_stop) | (
-            fast_end & (end.condition_number > TH.kappa_critical)
-        )
-        worst["kappa"] += int(bad_kappa.sum())
+        kappa = KIN.metrics(states).condition_number.reshape(n, -1)
+        bad_kappa = (kappa > TH.kappa_stop) | ((speed > TH.qd_stop) & (kappa > TH.kappa_critical))
+        worst["kappa"] += int(bad_kappa.any(-1).sum())
         assert not bool(info["emergency_stop"].any()), (
             "the filter stopped an arm: a state it let in was unsafe"
         )

@@ -189,6 +189,33 @@ def test_a_faster_arm_gets_less():
     assert bool((kept[1:] <= kept[:-1] + 1e-12).all()) and float(kept[-1]) < float(kept[0])
 
 
+@pytest.mark.parametrize("timing", ["simulated", "deployed"])
+def test_braking_into_the_stretched_elbow_leaves_the_critical_band_slow(timing):
+    # a state the time-optimal classical baseline reached on a user-like target (eval seed 12345,
+    # episode 322): 1.7 rad/s toward q3 = 0. The filter once passed this command; braking from the end
+    # of its period, kappa passed 100 at 0.66 rad/s (an emergency stop by Algorithm 5's critical band),
+    # between the braking samples at 0.8 and 0.4 rad/s. Whatever it passes now, followed for a period
+    # with any latency and then braked, every controller cycle faster than qd_stop has kappa <= 100.
+    f = SafetyFilter.from_config(load_safety_config(), "ur10", dt=DT, timing=timing)
+    q = torch.tensor([[-0.716964, -1.032241, 0.468124, -1.876807, -1.717493, -3.463817]], dtype=torch.float64)
+    qd = torch.tensor([[-0.879364, 0.743251, -1.719529, -1.7451, 0.489561, 0.0]], dtype=torch.float64)
+    prev = torch.tensor([[-0.745464, 0.756545, -1.289747, -1.59828, 0.460223, 0.0]], dtype=torch.float64)
+    cmd = torch.tensor([[-0.680164, 0.544051, -1.520329, -1.5459, 0.417325, 0.0]], dtype=torch.float64)
+    out, info = f(q, qd, cmd, qd_prev=prev)
+    assert not bool(info["emergency_stop"])
+    bound = torch.minimum(torch.tensor(f.acceleration, dtype=torch.float64), KIN.qdd_max).unsqueeze(0)
+    for latency in range(3):
+        lat = torch.full((1,), latency)
+        q_k, qd_k = speedj_period(q, qd, out, prev, bound, lat, f.cycle_s, f.cycles + latency)
+        q_b, qd_b = speedj_period(q_k[:, -1], qd_k[:, -1], torch.zeros_like(out), out, bound,
+                                  torch.zeros_like(lat), f.cycle_s, 100)  # fmt: skip
+        states, speed = torch.cat([q_k, q_b], 1)[0], torch.cat([qd_k, qd_b], 1)[0].abs().amax(-1)
+        kappa = KIN.metrics(states).condition_number
+        assert float(speed[-1]) == 0.0
+        worst = float(kappa[speed > TH.qd_stop].max())
+        assert worst <= TH.kappa_critical, f"latency {latency}: kappa {worst:.1f} faster than qd_stop"
+
+
 def grad_mu(q):
     mu, g = KIN.module.manipulability_and_grad(q)
     return mu, g

@@ -25,8 +25,10 @@ for one policy period ``dt``, in named steps:
    (a) inside the joint limits with ``limit_margin`` (checked at every cycle and at the stopping
    position), (b) at mu >= ``mu_margin`` x mu_stop everywhere and, wherever the arm would be faster
    than ``speed_margin`` x qd_stop, out of the critical band (mu >= ``critical_margin`` x mu_critical,
-   kappa <= kappa_critical / ``critical_margin``), (c) in the current singularity-free cell (no sign
-   change of sin q3, sin q5 or the shoulder factor: det J never crosses 0), and (d) at least
+   kappa <= kappa_critical / ``critical_margin``; kappa from the end of the period on, at the braking
+   samples and where braking has slowed the arm to qd_stop, ``_path``), (c) in the current
+   singularity-free cell (no sign change of sin q3, sin q5 or the shoulder factor: det J never
+   crosses 0), and (d) at least
    ``clearance`` m from self-collision and the mounting surface (``_capsule_contact``: capsule model,
    at four states of each motion, for the (row, pair) combinations whose separation could fall that
    far within the motion). A sample that starts worse than a margin need only not get worse (an arm
@@ -426,21 +428,31 @@ class SafetyFilter(nn.Module):
 
     def _path(self, start: Tensor, qd_start: Tensor, cmd: Tensor, accel: Tensor) -> tuple[Tensor, Tensor]:
         """The predicted motion from (start, qd_start) under ``cmd`` for the period, then braking: states
-        (N, F + S + 2, 6) (start, F cycles of the period (``follow_samples``, the last its end), S
-        braking samples, the stop) and their speeds (N, F + S + 2), max |qd| over the joints."""
+        (N, F + S + 3, 6) (start, F cycles of the period (``follow_samples``, the last its end), S
+        braking samples, the stop, and the state where braking slows the arm to qd_stop) and their
+        speeds (N, F + S + 3), max |qd| over the joints.
+
+        The last is the braking line's last state that Algorithm 5 judges fast (at qd_stop; the end of
+        the period if the arm is no faster there): the critical band is a stop up to there and not
+        after, and kappa rises toward a singularity, so it is checked where it matters most. The S
+        fixed samples alone can miss it: braking from 1.6 rad/s at 4 rad/s^2 toward the stretched
+        elbow, kappa passed 100 at 0.66 rad/s, between the samples at 0.8 and 0.4 rad/s."""
         q_k, qd_k = speedj_at(start, qd_start, cmd, accel, self.cycle_s, self.follow_samples)  # (N, F, 6)
         q1, qd1 = q_k[:, -1], qd_k[:, -1]
         stop = braking_distance(qd1, accel, self.cycle_s)
         share = self.brake_share.to(start.dtype)
         q_b = q1.unsqueeze(1) + share.view(1, -1, 1) * stop.unsqueeze(1)  # on the braking line
-        path = torch.cat([start.unsqueeze(1), q_k, q_b, (q1 + stop).unsqueeze(1)], 1)
         v1 = qd1.abs().amax(-1, keepdim=True)
+        slow = torch.clamp(self.thresholds.qd_stop / torch.clamp(v1, min=1e-12), max=1.0)  # its speed share
+        q_slow = q1 + (1.0 - slow * slow) * stop  # distance share 1 - s^2 at speed share s
+        path = torch.cat([start.unsqueeze(1), q_k, q_b, (q1 + stop).unsqueeze(1), q_slow.unsqueeze(1)], 1)
         speed = torch.cat(
             [
                 qd_start.abs().amax(-1, keepdim=True),
                 qd_k.abs().amax(-1),
                 v1 * self.brake_speed.to(start.dtype),
                 0.0 * v1,
+                v1 * slow,
             ],
             1,
         )
@@ -508,8 +520,8 @@ class SafetyFilter(nn.Module):
         bound = travel @ self.collision.separation_reach.to(q.dtype).t()  # (N, S) m
         close = (clear - bound) < need_clear.unsqueeze(-1)  # (N, S): the separations that could
         near = close.any(-1)
-        s_b = width - k1 - 2
-        at = [k1 // 2, k1, k1 + 1 + s_b // 2, width - 1]
+        s_b = width - k1 - 3  # braking samples (then the stop, then the state at qd_stop)
+        at = [k1 // 2, k1, k1 + 1 + s_b // 2, width - 2]
         probe = torch.cat([late[:, at], now[:, at]], 1) if self.latency > 0 else late[:, at]
         if torch.jit.is_scripting() or not tracing():  # only those (row, separation) pairs
             idx = near.nonzero().squeeze(-1)
