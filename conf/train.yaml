@@ -6,6 +6,7 @@ defaults:
   - task: reach3d
   - safety: default
   - algo: ppo
+  - collector: local
   - curriculum: paper
   - logger: csv
   - _self_

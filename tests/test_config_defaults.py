@@ -15,10 +15,11 @@ Every key the YAML sets is checked, recursively through nested dataclasses:
 
 Alternatives are not the defaults and differ on purpose: conf/robot/ur10e.yaml, conf/task/paper_xz.yaml,
 conf/curriculum/none.yaml, conf/experiment/smoke.yaml, conf/logger/{wandb,mlflow,tensorboard}.yaml,
-conf/env/pybullet.yaml. Only the default member of each group (the one ``conf/train.yaml``'s ``defaults``
-list names) is compared in full. An alternative is compared only on the keys the default member does
-not set (conf/env/pybullet.yaml's ``num_workers``..., conf/logger/wandb.yaml's ``online``...): the
-dataclass defaults of those keys come from that alternative alone.
+conf/env/pybullet.yaml, conf/collector/ray.yaml. Only the default member of each group (the one
+``conf/train.yaml``'s ``defaults`` list names) is compared in full. An alternative is compared only on
+the keys the default member does not set (conf/env/pybullet.yaml's ``num_workers``...,
+conf/logger/wandb.yaml's ``online``...): the dataclass defaults of those keys come from that
+alternative alone.
 
 ``task.weights`` (the reward weights) is left out: it is covered by tests/envs/test_rewards.py.
 """
@@ -43,6 +44,7 @@ from ur10rl.kinematics.workspace import WorkspaceConfig
 from ur10rl.paths import conf_dir
 from ur10rl.rl.config import LoggerConfig, TrainConfig
 from ur10rl.rl.curriculum import CurriculumConfig
+from ur10rl.rl.distributed import CollectorConfig
 from ur10rl.rl.ppo import PPOConfig
 from ur10rl.robot.config import BackendConfig, MonitorConfig
 from ur10rl.safety.config import SafetyConfig
@@ -184,6 +186,8 @@ PAIRS = [
     Pair(PPOConfig, "algo/ppo.yaml"),
     Pair(CurriculumConfig, "curriculum/paper.yaml"),
     Pair(LoggerConfig, "logger/csv.yaml"),
+    Pair(CollectorConfig, "collector/local.yaml"),
+    Pair(CollectorConfig, "collector/ray.yaml", beside="collector/local.yaml"),
     Pair(LoggerConfig, "logger/wandb.yaml", beside="logger/csv.yaml"),
     Pair(LoggerConfig, "logger/mlflow.yaml", beside="logger/csv.yaml"),
     Pair(EvalConfig, "evaluation/eval.yaml"),

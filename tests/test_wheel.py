@@ -2,7 +2,7 @@
 
 The fresh venv gets the wheel (``--no-deps``) and sees this venv's installed dependencies through a
 ``.pth`` line (the packages only: the editable install's hook is not loaded there, so ``ur10rl`` can
-only come from the wheel). pybullet, ur_rtde and the trackers are blocked in it: the core
+only come from the wheel). pybullet, ur_rtde, the trackers and Ray are blocked in it: the core
 (``pip install ur10rl`` without extras) must train, evaluate and export on the kinematic env.
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-EXTRAS_ONLY = ("pybullet", "rtde_control", "rtde_receive", "wandb", "mlflow", "tensorboard")
+EXTRAS_ONLY = ("pybullet", "rtde_control", "rtde_receive", "wandb", "mlflow", "tensorboard", "ray")
 BLOCK = f"""import sys
 for name in {EXTRAS_ONLY!r}:
     sys.modules[name] = None  # import fails, as where the extra is not installed
@@ -70,7 +70,7 @@ def test_the_wheel_carries_the_configs_the_urdfs_and_the_type_marker(wheel):
         if line.startswith("Requires-Dist")
     ]
     core = [r for r in requires if "extra ==" not in r]
-    for optional in ("pybullet", "ur_rtde", "wandb", "mlflow", "tensorboard", "onnx"):
+    for optional in ("pybullet", "ur_rtde", "wandb", "mlflow", "tensorboard", "onnx", "ray"):
         assert not any(optional in r for r in core), (optional, core)
         assert any(optional in r for r in requires), optional  # in an extra
 

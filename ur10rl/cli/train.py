@@ -30,6 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ur10rl.paths import conf_dir
 from ur10rl.rl.config import TrainConfig, register_schemas
+from ur10rl.rl.distributed import CollectorLost
 
 log = logging.getLogger("ur10rl.train")
 register_schemas()
@@ -130,7 +131,12 @@ def _setup(cfg: TrainConfig):
 
     torch.manual_seed(cfg.seed)
     robot = str(cfg.robot.get("name", "ur10"))
-    env = make_env_from_config(cfg.env, cfg.task, robot, cfg.safety)
+    if cfg.collector.backend == "ray":
+        from ur10rl.rl.distributed import RayEnvs
+
+        env = RayEnvs(cfg.collector, cfg.env, cfg.task, robot, cfg.safety)
+    else:
+        env = make_env_from_config(cfg.env, cfg.task, robot, cfg.safety)
     settle = cfg.task.horizon_steps * env.batch_size.numel()  # one horizon of every env (curriculum.py)
     trainer = PPOTrainer(env, cfg.algo, Curriculum(cfg.curriculum, settle), device=cfg.env.device)
     rows: list[dict[str, float]] = []
@@ -168,13 +174,14 @@ def train(cfg: TrainConfig, out: Path, on_iteration: Callable[[dict], None] | No
     try:
         if cfg.resume is None:
             tracker.log_hparams(hparams(resolved))
-        signum = _iterate(cfg, trainer, rows, tracker, checkpoint, on_iteration)
+        try:
+            signum = _iterate(cfg, trainer, rows, tracker, checkpoint, on_iteration)
+        finally:
+            env.close()  # the workers or remote collectors, on every way out of the iterations
         if signum is not None:
             log.warning("stopped by signal %d; checkpoint at %s", signum, ckpt)
-            env.close()
             sys.exit(128 + signum)
         plot_training(rows, [e["step"] for e in trainer.curriculum.events], out)
-        env.close()
         held_out = _held_out(cfg, out, trainer.curriculum.events)
         figures = {k: held_out[k] for k in ("success_rate", "emergency_stops", "capsule_contact_episodes")}
         for name, fig in held_out["target_sets"].items():
@@ -291,7 +298,12 @@ def main(raw: DictConfig) -> None:
         from ur10rl.rl.checkpoint import find_checkpoint
 
         out = find_checkpoint(cfg.resume).parent
-    result = train(cfg, out)
+    try:
+        result = train(cfg, out)
+    except CollectorLost as err:  # the last checkpoint is intact: say how to go on
+        print(f"ur10rl-train: {err}; the checkpoint {out / 'checkpoint.pt'} is intact, resume with "
+              f"resume={out}", file=sys.stderr)  # fmt: skip
+        sys.exit(1)
     print(f"run dir {out}")
     for name, fig in result["target_sets"].items():
         skipped = fig["unreachable_from_start_cell"]

@@ -13,6 +13,7 @@ from omegaconf import MISSING
 
 from ur10rl.envs.config import EnvConfig, TargetSet, TaskConfig
 from ur10rl.rl.curriculum import CurriculumConfig
+from ur10rl.rl.distributed import CollectorConfig
 from ur10rl.rl.ppo import PPOConfig
 from ur10rl.safety.config import SafetyConfig
 
@@ -46,6 +47,7 @@ class TrainConfig:
     task: TaskConfig = field(default_factory=TaskConfig)
     safety: SafetyConfig = MISSING  # conf/safety/default.yaml: Algorithm 5, the filter, the fuzzy layer
     algo: PPOConfig = field(default_factory=PPOConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)  # conf/collector/local.yaml
     curriculum: CurriculumConfig = MISSING  # conf/curriculum/paper.yaml, window from conf/train.yaml
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
@@ -77,6 +79,7 @@ class TrainConfig:
             raise ValueError("; ".join(bad))
         self.task.validate()
         self.safety.validate()
+        self.collector.validate()
         return self
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.collectors import Collector
+from torchrl.collectors import BaseCollector, Collector
 from torchrl.envs.batched_envs import BatchedEnvBase
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -71,7 +71,7 @@ class PPOTrainer:
         self.frames = 0
         self.iteration = 0
         self.skipped_updates = 0
-        self.collector: Collector | None = None
+        self.collector: BaseCollector | None = None
         self.device = device
         self._apply_curriculum()
 
@@ -81,12 +81,18 @@ class PPOTrainer:
             self.env.start()
         self.env.set_curriculum_radius(self.curriculum.radius)
 
-    def _collector(self) -> Collector:
+    def _collector(self) -> BaseCollector:
+        """A TorchRL ``Collector`` on the env, or the one the env makes for the actor (``RayEnvs``:
+        remote collectors, ``ur10rl.rl.distributed``)."""
         if self.collector is None:
-            self.collector = Collector(
-                self.env, self.actor, frames_per_batch=self.cfg.frames_per_batch, total_frames=-1,
-                device=self.device,
-            )  # fmt: skip
+            make = getattr(self.env, "make_collector", None)
+            if make is not None:
+                self.collector = make(self.actor, self.cfg.frames_per_batch, self.device)
+            else:
+                self.collector = Collector(
+                    self.env, self.actor, frames_per_batch=self.cfg.frames_per_batch, total_frames=-1,
+                    device=self.device,
+                )  # fmt: skip
         return self.collector
 
     def collect(self) -> TensorDictBase:
