@@ -1,5 +1,6 @@
 # Collection on Ray (pip install 'ur10rl[distributed]'): TorchRL's RayCollector, `workers` remote
-# collectors (Ray actors), each owning its envs; the learner stays in the driver (its GPU, if any).
+# collectors (Ray actors), each owning its envs; the learner stays in the driver. CPU only for now
+# (env.device=cuda is refused with collector=ray).
 # env=kinematic: env.num_envs arms split evenly over the workers; env=pybullet: one world of
 # env.arms_per_world arms per worker. algo.frames_per_batch is the whole batch, split evenly.
 backend: ray

@@ -97,6 +97,19 @@ def test_remote_envs_get_the_weights_the_statistics_and_the_radius(local_ray):
         envs.close()
 
 
+def test_more_cpus_than_the_cluster_has_fail_before_any_actor_waits(local_ray):
+    from ur10rl.envs.factory import compose_env_config
+    from ur10rl.envs.observations import OBSERVATION_SIZE
+    from ur10rl.rl.models import make_actor_critic
+
+    env_cfg, task_cfg, robot = compose_env_config("kinematic", num_envs=64)
+    envs = RayEnvs(CollectorConfig(backend="ray", workers=4), env_cfg, task_cfg, robot)
+    actor, _, _ = make_actor_critic(OBSERVATION_SIZE, 6, [32, 32], 0.25)
+    with pytest.raises(ValueError, match=r"4 CPUs, but the Ray cluster has 2"):
+        envs.make_collector(actor, 64 * 4)
+    assert ray.is_initialized()  # the module's Ray: not this collector's to stop
+
+
 def test_a_bad_split_fails_naming_it():
     from ur10rl.envs.factory import compose_env_config
 
@@ -105,6 +118,9 @@ def test_a_bad_split_fails_naming_it():
         RayEnvs(CollectorConfig(backend="ray", workers=2), env_cfg, task_cfg, robot)
     with pytest.raises(ValueError, match=r"collector\.backend"):
         CollectorConfig(backend="dask").validate()
+    env_cfg.num_envs, env_cfg.device = 64, "cuda"
+    with pytest.raises(ValueError, match=r"env\.device='cuda' is not supported"):
+        RayEnvs(CollectorConfig(backend="ray", workers=2), env_cfg, task_cfg, robot)
 
 
 def test_training_on_two_collectors_survives_a_killed_one_through_its_checkpoint(

@@ -7,7 +7,8 @@ trainer's actor (``make_collector``), forwards the curriculum radius to every re
 it). A kinematic batch of ``env.num_envs`` arms is split evenly over ``collector.workers`` actors (the
 same arms as on one process: the same learning problem); with ``env=pybullet`` each actor owns one
 PyBullet world of ``env.arms_per_world`` arms (``env.num_workers`` is the one-machine ParallelEnv's
-count and is not used). A remote collector that dies ends the collection with ``CollectorLost``,
+count and is not used). Envs, policy copies and learner run on CPU (``env.device=cuda`` is refused:
+the actors hold no GPU). A remote collector that dies ends the collection with ``CollectorLost``,
 which names it; the trainer's last checkpoint is intact (``docs/scaling.md``).
 """
 
@@ -82,6 +83,11 @@ class RayEnvs:
     def __init__(self, cfg: CollectorConfig, env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str,
                  safety: Any = None) -> None:  # fmt: skip
         cfg.validate()
+        if env_cfg.device != "cpu":  # the actors hold no GPU, and the policy they get must not either
+            raise ValueError(
+                f"collector=ray runs its envs and policy copies on CPU; env.device={env_cfg.device!r} is not "
+                "supported with it yet (collector=local runs the env and the learner on the GPU)"
+            )
         if env_cfg.name == "kinematic":
             if env_cfg.num_envs % cfg.workers:
                 raise ValueError(
@@ -100,6 +106,7 @@ class RayEnvs:
         ]
         self.radius: float | None = None
         self.collector = None
+        self._owns_ray = False
 
     def ray_init(self) -> dict[str, Any]:
         """``ray.init``'s arguments: attach to ``address``, or a local Ray (no dashboard)."""
@@ -117,6 +124,7 @@ class RayEnvs:
                 f"algo.frames_per_batch {frames_per_batch} must split into {w} collectors x {self.arms} arms "
                 "x whole steps"
             )
+        self._start_ray()
         flatten = functools.partial(_flatten, device=torch.device(device))
         self.collector = _ray_collector_class()(
             self.makers, policy, frames_per_batch=frames_per_batch, total_frames=2**62, sync=True,
@@ -128,6 +136,24 @@ class RayEnvs:
             self.set_curriculum_radius(self.radius)
         return self.collector
 
+    def _start_ray(self) -> None:
+        """Start or attach to Ray (``ray_init``) unless this process already did, and check that the
+        cluster has the CPUs the workers ask for: Ray would keep an actor it cannot place pending,
+        and the first batch would never come."""
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(**self.ray_init())
+            self._owns_ray = True
+        need = self.cfg.workers * self.cfg.cpus_per_worker
+        have = float(ray.cluster_resources().get("CPU", 0.0))
+        if need > have:
+            self.close()
+            raise ValueError(
+                f"collector.workers {self.cfg.workers} x cpus_per_worker {self.cfg.cpus_per_worker} = "
+                f"{need:g} CPUs, but the Ray cluster has {have:g}: lower either, or add nodes"
+            )
+
     def set_curriculum_radius(self, radius: float | None) -> None:
         """Every remote env's targets from its next resets on (``ReachEnvBase.set_curriculum_radius``)."""
         self.radius = radius
@@ -135,10 +161,15 @@ class RayEnvs:
             self.collector.map_fn("env.set_curriculum_radius", [(radius,)] * self.cfg.workers)
 
     def close(self) -> None:
-        """Stop the actors (and Ray, if this process started it)."""
+        """Stop the actors (and Ray, if this process started it for them)."""
         if self.collector is not None:
             collector, self.collector = self.collector, None
             collector.shutdown()
+        if self._owns_ray:
+            import ray
+
+            ray.shutdown()
+            self._owns_ray = False
 
 
 def _flatten(batch: TensorDictBase, device: torch.device) -> TensorDictBase:
