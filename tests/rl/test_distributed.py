@@ -23,7 +23,13 @@ from test_train import TINY, composed  # noqa: E402
 
 from ur10rl.rl.distributed import CollectorConfig, CollectorLost, RayEnvs  # noqa: E402
 
-RAY = ["collector=ray", "collector.workers=2", "eval_targets=[cell]", "export_formats=[pt]"]
+RAY = [
+    "collector=ray",
+    "collector.workers=2",
+    "eval_targets=[cell]",
+    "eval_episodes=4",
+    "export_formats=[pt]",
+]
 
 
 def _ray_processes() -> list[int]:

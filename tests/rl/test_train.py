@@ -52,10 +52,17 @@ def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     [("algo.lrr=1e-3", "lrr"), ("algo.minibatches=7", "minibatches"), ("algo.lr=fast", "lr"),
      ("export_formats=[zip]", "export_formats"), ("safety.emergency.mu_stop=-1", "mu_stop")],
 )  # fmt: skip
-def test_a_bad_override_fails_in_one_line_and_writes_nothing(tmp_path, bad, named):
-    out = run_cli([bad, f"hydra.run.dir={tmp_path}/run"], tmp_path)
-    assert out.returncode != 0
-    assert named in out.stderr
+def test_a_bad_override_fails_in_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys, bad, named):
+    # the CLI's main in this process (a subprocess per case would import torch five times)
+    from ur10rl.cli.train import main
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["ur10rl-train", bad, f"hydra.run.dir={tmp_path}/run"])
+    with pytest.raises(SystemExit) as exit_:
+        main()
+    err = capsys.readouterr().err
+    assert exit_.value.code not in (0, None)
+    assert named in err, err
     assert not (tmp_path / "run").exists()
 
 
@@ -82,7 +89,8 @@ def test_smoke_run_end_to_end_and_resume(tmp_path):
     state = load_checkpoint(run)
     assert state["trainer"]["frames"] == 6144 and state["trainer"]["iteration"] == 3
     # resume: counters and curriculum continue from the checkpoint
-    resumed = train(composed([*TINY, "total_frames=10240", f"resume={run}", "eval_targets=[cell]"]), run)
+    resumed = train(composed([*TINY, "total_frames=10240", f"resume={run}", "eval_targets=[cell]",
+                              "export_formats=[pt]"]), run)  # fmt: skip
     state2 = load_checkpoint(run)
     assert not (run / "metrics" / "texts" / "hparams1.txt").exists()  # a resumed run logs no new hparams
     assert state2["trainer"]["frames"] == 10240 and state2["trainer"]["iteration"] == 5

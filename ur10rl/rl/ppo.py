@@ -25,6 +25,7 @@ from torchrl.objectives.value import GAE
 from ur10rl.envs.observations import OBSERVATION_SIZE
 from ur10rl.envs.rewards import REWARD_TERMS, info_key
 from ur10rl.rl.curriculum import Curriculum
+from ur10rl.rl.distributed import RayEnvs
 from ur10rl.rl.models import make_actor_critic
 
 __all__ = ["PPOConfig", "PPOTrainer"]
@@ -85,9 +86,8 @@ class PPOTrainer:
         """A TorchRL ``Collector`` on the env, or the one the env makes for the actor (``RayEnvs``:
         remote collectors, ``ur10rl.rl.distributed``)."""
         if self.collector is None:
-            make = getattr(self.env, "make_collector", None)
-            if make is not None:
-                self.collector = make(self.actor, self.cfg.frames_per_batch, self.device)
+            if isinstance(self.env, RayEnvs):  # not getattr: a ParallelEnv forwards it to its workers
+                self.collector = self.env.make_collector(self.actor, self.cfg.frames_per_batch, self.device)
             else:
                 self.collector = Collector(
                     self.env, self.actor, frames_per_batch=self.cfg.frames_per_batch, total_frames=-1,
