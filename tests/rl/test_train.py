@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import torch
@@ -42,22 +40,18 @@ def test_every_config_option_composes_and_validates(group, option):
     assert cfg.robot["name"] in ("ur10", "ur10e") and cfg.env.name in ("kinematic", "pybullet")
 
 
-def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ur10rl.cli.train", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300)  # fmt: skip
-
-
 @pytest.mark.parametrize(
     ("bad", "named"),
     [("algo.lrr=1e-3", "lrr"), ("algo.minibatches=7", "minibatches"), ("algo.lr=fast", "lr"),
-     ("export_formats=[zip]", "export_formats"), ("safety.emergency.mu_stop=-1", "mu_stop")],
+     ("export_formats=[zip]", "export_formats"), ("safety.emergency.mu_stop=-1", "mu_stop"),
+     ("collector=ray collector.workers=3", "collector.workers")],
 )  # fmt: skip
 def test_a_bad_override_fails_in_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys, bad, named):
     # the CLI's main in this process (a subprocess per case would import torch five times)
     from ur10rl.cli.train import main
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(sys, "argv", ["ur10rl-train", bad, f"hydra.run.dir={tmp_path}/run"])
+    monkeypatch.setattr(sys, "argv", ["ur10rl-train", *bad.split(), f"hydra.run.dir={tmp_path}/run"])
     with pytest.raises(SystemExit) as exit_:
         main()
     err = capsys.readouterr().err

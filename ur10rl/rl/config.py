@@ -13,7 +13,7 @@ from omegaconf import MISSING
 
 from ur10rl.envs.config import EnvConfig, TargetSet, TaskConfig
 from ur10rl.rl.curriculum import CurriculumConfig
-from ur10rl.rl.distributed import CollectorConfig
+from ur10rl.rl.distributed import CollectorConfig, arms_per_worker
 from ur10rl.rl.ppo import PPOConfig
 from ur10rl.safety.config import SafetyConfig
 
@@ -79,7 +79,8 @@ class TrainConfig:
             raise ValueError("; ".join(bad))
         self.task.validate()
         self.safety.validate()
-        self.collector.validate()
+        if self.collector.validate().backend == "ray":
+            arms_per_worker(self.collector, self.env, self.algo.frames_per_batch)
         return self
 
 

@@ -15,7 +15,7 @@ which names it; the trainer's last checkpoint is intact (``docs/scaling.md``).
 from __future__ import annotations
 
 import functools
-import logging
+import importlib.util
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,9 +24,7 @@ from tensordict import TensorDictBase
 
 from ur10rl.envs.config import EnvConfig, TaskConfig
 
-__all__ = ["BACKENDS", "CollectorConfig", "CollectorLost", "RayEnvs"]
-
-log = logging.getLogger(__name__)
+__all__ = ["BACKENDS", "CollectorConfig", "CollectorLost", "RayEnvs", "arms_per_worker"]
 
 BACKENDS = ("local", "ray")
 
@@ -59,9 +57,31 @@ class CollectorConfig:
             bad.append(
                 f"collector.workers ({self.workers}) and cpus_per_worker ({self.cpus_per_worker}) must be > 0"
             )
+        if self.backend == "ray" and importlib.util.find_spec("ray") is None:
+            bad.append("collector=ray needs Ray: pip install 'ur10rl[distributed]'")
         if bad:
             raise ValueError("; ".join(bad))
         return self
+
+
+def arms_per_worker(cfg: CollectorConfig, env_cfg: EnvConfig, frames_per_batch: int | None = None) -> int:
+    """The arms each remote collector owns; raises ValueError naming the setting that does not split:
+    an env off the CPU, arms or frames that do not divide evenly into whole steps."""
+    if env_cfg.device != "cpu":  # the actors hold no GPU, and the policy they get must not either
+        raise ValueError(
+            f"collector=ray runs its envs and policy copies on CPU; env.device={env_cfg.device!r} is not "
+            "supported with it yet (use collector=local)"
+        )
+    w = cfg.workers
+    if env_cfg.name == "kinematic" and env_cfg.num_envs % w:
+        raise ValueError(f"env.num_envs {env_cfg.num_envs} must be a multiple of collector.workers {w}")
+    arms = env_cfg.num_envs // w if env_cfg.name == "kinematic" else env_cfg.arms_per_world
+    if frames_per_batch is not None and (frames_per_batch % w or (frames_per_batch // w) % arms):
+        raise ValueError(
+            f"algo.frames_per_batch {frames_per_batch} must split into {w} collectors x {arms} arms x "
+            "whole steps"
+        )
+    return arms
 
 
 class CollectorLost(RuntimeError):
@@ -82,21 +102,8 @@ class RayEnvs:
 
     def __init__(self, cfg: CollectorConfig, env_cfg: EnvConfig, task_cfg: TaskConfig, robot: str,
                  safety: Any = None) -> None:  # fmt: skip
-        cfg.validate()
-        if env_cfg.device != "cpu":  # the actors hold no GPU, and the policy they get must not either
-            raise ValueError(
-                f"collector=ray runs its envs and policy copies on CPU; env.device={env_cfg.device!r} is not "
-                "supported with it yet (collector=local runs the env and the learner on the GPU)"
-            )
-        if env_cfg.name == "kinematic":
-            if env_cfg.num_envs % cfg.workers:
-                raise ValueError(
-                    f"env.num_envs {env_cfg.num_envs} must be a multiple of collector.workers {cfg.workers}"
-                )
-            arms = env_cfg.num_envs // cfg.workers
-        else:
-            arms = env_cfg.arms_per_world
-        self.cfg, self.arms = cfg, arms
+        arms = arms_per_worker(cfg.validate(), env_cfg)
+        self.cfg, self.env_cfg, self.arms = cfg, env_cfg, arms
         self.batch_size = torch.Size([arms * cfg.workers])
         threads = max(1, int(cfg.cpus_per_worker))
         build = functools.partial(_remote_env, env_cfg, task_cfg, robot, arms)
@@ -117,13 +124,7 @@ class RayEnvs:
     def make_collector(self, policy, frames_per_batch: int, device: str | torch.device = "cpu"):
         """The ``RayCollector`` for ``policy``: one batch of ``frames_per_batch`` frames per ``next``, as
         (arms, time) like the local collector's, on ``device`` (the learner's)."""
-        w = self.cfg.workers
-        share = frames_per_batch // w
-        if frames_per_batch % w or share % self.arms:
-            raise ValueError(
-                f"algo.frames_per_batch {frames_per_batch} must split into {w} collectors x {self.arms} arms "
-                "x whole steps"
-            )
+        arms_per_worker(self.cfg, self.env_cfg, frames_per_batch)
         self._start_ray()
         flatten = functools.partial(_flatten, device=torch.device(device))
         self.collector = _ray_collector_class()(
