@@ -23,6 +23,7 @@ import statistics
 import time
 
 import torch
+from bench_train import update
 from benchmachine import machine
 
 ARMS = 4096
@@ -91,25 +92,6 @@ def ray_cpus() -> float:
     return ray.cluster_resources()["CPU"]
 
 
-def update_rate(repeats: int) -> float:
-    """The learner: GAE and the PPO epochs of conf/algo/ppo.yaml on one kinematic-size batch."""
-    from ur10rl.envs.factory import compose_env_config, make_env_from_config
-    from ur10rl.rl.curriculum import Curriculum, CurriculumConfig
-    from ur10rl.rl.ppo import PPOConfig, PPOTrainer
-
-    env_cfg, task_cfg, robot = compose_env_config("kinematic", num_envs=ARMS)
-    env = make_env_from_config(env_cfg, task_cfg, robot)
-    trainer = PPOTrainer(env, PPOConfig(), Curriculum(CurriculumConfig(), ARMS))
-    batch = trainer.collect()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        trainer.update(batch.clone())
-        times.append(time.perf_counter() - t0)
-    env.close()
-    return batch.numel() / statistics.median(times)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batches", type=int, default=3)
@@ -138,7 +120,7 @@ def main() -> None:
     finally:
         if ray is not None:
             ray.shutdown()
-    up = update_rate(args.batches)
+    up = update("cpu", args.batches)  # bench_train.py's measurement of the learner
     print(f"{'learner: PPO update of a ' + str(FRAMES) + '-frame batch':44s} {up:10.0f}")
 
 

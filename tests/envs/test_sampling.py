@@ -204,6 +204,9 @@ def test_workspace_positions_are_uniform_in_space_and_in_the_shell():
         s.kin, None, target, min_mu=0.0, max_kappa=float("inf"), clearance=0.0, grid=s.workspace.grid
     )
     assert bool(free.ok.all())  # a configuration free of contact, of some cell, puts tool0 there
+    again = s.workspace_positions(tcp[:64], torch.Generator().manual_seed(6))
+    same = s.workspace_positions(tcp[:64], torch.Generator().manual_seed(6))
+    assert torch.equal(again, same)  # the same pairs for the same seed (the evaluation's held-out set)
 
     def ratio(p):
         r, z = p[:, :2].norm(dim=-1), p[:, 2]

@@ -129,7 +129,7 @@ class RayEnvs:
         flatten = functools.partial(_flatten, device=torch.device(device))
         self.collector = _ray_collector_class()(
             self.makers, policy, frames_per_batch=frames_per_batch, total_frames=2**62, sync=True,
-            ray_init_config=self.ray_init(), remote_configs={"num_cpus": self.cfg.cpus_per_worker},
+            remote_configs={"num_cpus": self.cfg.cpus_per_worker},  # Ray is up: _start_ray
             collector_kwargs={"device": "cpu"}, postproc=flatten,
         )  # fmt: skip
         self.collector.update_policy_weights_(policy)  # the actors start from the learner's weights
