@@ -274,6 +274,10 @@ def test_least_separation_is_the_masked_minimum(ur10, share):
         finite = ~torch.isinf(want)
         assert torch.allclose(got[finite], want[finite], rtol=0, atol=1e-12)
     assert ur10.least_separation(q[:0], which[:0]).shape == (0,)
+    # the safety filter probes in float32 (its slack: 2e-6 m): the float64 module computes it so
+    got32 = ur10.least_separation(q.float(), which)
+    assert got32.dtype == torch.float32 and torch.equal(torch.isinf(got32), ~which.any(-1))
+    assert bool(((got32.double()[finite] - want[finite]).abs() < 2e-6).all())
 
 
 def test_gradients_finite_with_parallel_segments(ur10):

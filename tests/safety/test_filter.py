@@ -277,6 +277,29 @@ def test_the_speed_governor_turns_a_fast_critical_command_into_a_slow_one():
     assert torch.allclose(out / out.norm(), cmd / cmd.norm(), atol=1e-9)  # direction kept
 
 
+def test_the_ladder_finds_what_checking_every_candidate_finds(configured):
+    # Many rows take the ladder: the command is checked once with every reason, then each smaller
+    # rung only on the rows still without a scale, and only whether it passes (kappa and the
+    # capsules skip rows already failing). Up to small_batch rows, every candidate of every row is
+    # checked at once with every reason. Both must find the same scale and the same reasons.
+    g = torch.Generator().manual_seed(7)
+    n, k = 640, configured.small_batch
+    q = KIN.q_min + (KIN.q_max - KIN.q_min) * torch.rand(n, 6, generator=g, dtype=torch.float64)
+    qd = 1.5 * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    cmd = KIN.qd_max * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    free = torch.zeros(n, dtype=torch.bool)
+    _, ladder = configured(q, qd, cmd, free)
+    parts = [configured(q[i : i + k], qd[i : i + k], cmd[i : i + k], free[i : i + k]) for i in range(0, n, k)]
+    keys = ("admissible_scale", "position_limited", "singularity_limited", "cell_limited")
+    keys += ("collision_limited",)
+    for key in keys:
+        assert torch.equal(ladder[key], torch.cat([info[key] for _, info in parts])), key
+    # the draw reaches every rung and every reason, so the comparison means something
+    assert set(ladder["admissible_scale"].unique().tolist()) == set(configured.scales)
+    for key in keys[1:]:
+        assert bool(ladder[key].any()), key
+
+
 def test_scripted_filter_equals_eager():
     eager, scripted = make(), torch.jit.script(make())
     torch.manual_seed(1)

@@ -28,12 +28,13 @@ for one policy period ``dt``, in named steps:
    kappa <= kappa_critical / ``critical_margin``; kappa from the end of the period on, at the braking
    samples and where braking has slowed the arm to qd_stop, ``_path``), (c) in the current
    singularity-free cell (no sign change of sin q3, sin q5 or the shoulder factor: det J never
-   crosses 0), and (d) at least
-   ``clearance`` m from self-collision and the mounting surface (``_capsule_contact``: capsule model,
-   at four states of each motion, for the (row, pair) combinations whose separation could fall that
-   far within the motion). A sample that starts worse than a margin need only not get worse (an arm
-   near a limit may leave it). Failing that, the largest of the ``scales`` x command that passes;
-   failing all, 0: braking, the motion the previous period's check verified.
+   crosses 0), and (d) at least ``clearance`` m from self-collision and the mounting surface
+   (``_capsule_contact``: capsule model, at four states of each motion, for the (row, pair)
+   combinations whose separation could fall that far within the motion; float32, good to ~1e-6 m).
+   A sample that starts worse than a margin need only not get worse (an arm near a limit may leave
+   it; a separation, by no more than 2e-6 m). The command steps 3-6 made is checked with every
+   reason; failing that, the largest of the ``scales`` x command that passes (a rung asks only
+   whether it passes); failing all, 0: braking, the motion the previous period's check verified.
 
 A final clamp to ``qd_max`` (``_output``) removes rounding. The output is never NaN and never exceeds
 ``qd_max``. Only step 2 stops; steps 3 to 7 shape the command (a predicted violation is avoided, not
@@ -65,6 +66,11 @@ from ur10rl.safety.fuzzy import FuzzySafety
 from ur10rl.safety.rules import CLASSES
 
 __all__ = ["BrakingMargins", "SafetyFilter"]
+
+
+# m: float32 capsule distances (the probe's, twice as fast) are good to ~1e-6 m at the UR10's scale;
+# a separation that starts below the clearance and does not change is not taken for one that shrinks
+_FLOAT32_SLACK = 2.0e-6
 
 
 class BrakingMargins(NamedTuple):
@@ -182,6 +188,7 @@ class SafetyFilter(nn.Module):
     scales: list[float]
     follow_samples: list[int]
     small_batch: int
+    float32_slack: float
     a2a3: float
 
     def __init__(
@@ -232,6 +239,7 @@ class SafetyFilter(nn.Module):
         self.margins = braking if braking is not None else BrakingMargins(0.0, 1.0, 1.0, 1.0, 0.0)
         self.scales = [float(s) for s in scales]
         self.small_batch = 16  # up to this many rows, every candidate is checked at once
+        self.float32_slack = _FLOAT32_SLACK
         k = self.cycles  # the period's cycles sampled: a third, two thirds, the end
         self.follow_samples = sorted({max(1, -(-k // 3)), max(1, -(-2 * k // 3)), k})
         self.use_class_scale = class_scale is not None
@@ -408,23 +416,20 @@ class SafetyFilter(nn.Module):
         scale = torch.where(stop, torch.ones_like(alg5.scale), alg5.scale)
         return cmd * scale.to(cmd.dtype).unsqueeze(-1), alg5.response
 
-    def _kappa(self, points: Tensor, need: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """mu and kappa at points[:, 0] (N,) and kappa at the other points (N, S) where ``need`` (N, S)
-        (elsewhere 0): one metrics call on the rows that matter (every row while tracing)."""
+    def _kappa(self, points: Tensor, need: Tensor) -> Tensor:
+        """kappa (N, S) at points (N, S, 6) where ``need`` (N, S) (elsewhere 0): one metrics call on
+        those points alone, none when there are none (every point while tracing)."""
         n, s = need.shape[0], need.shape[1]
         if torch.jit.is_scripting() or not tracing():
             idx = need.reshape(-1).nonzero().squeeze(-1)
-            rows = torch.cat([points[:, 0], points[:, 1:].reshape(-1, 6).index_select(0, idx)], 0)
-            mu, kappa, _ = self.kinematics.metrics(rows)
-            flat = torch.zeros(n * s, dtype=kappa.dtype, device=kappa.device).index_copy(0, idx, kappa[n:])
-            return mu[:n], kappa[:n], flat.reshape(n, s)
-        mu, kappa, _ = self.kinematics.metrics(points.reshape(-1, 6))
-        kappa = kappa.reshape(n, s + 1)
-        return (
-            mu.reshape(n, s + 1)[:, 0],
-            kappa[:, 0],
-            torch.where(need, kappa[:, 1:], torch.zeros_like(kappa[:, 1:])),
-        )
+            flat = torch.zeros(n * s, dtype=points.dtype, device=points.device)
+            if idx.numel() > 0:
+                _, kappa, _ = self.kinematics.metrics(points.reshape(-1, 6).index_select(0, idx))
+                flat = flat.index_copy(0, idx, kappa)
+            return flat.reshape(n, s)
+        _, kappa, _ = self.kinematics.metrics(points.reshape(-1, 6))
+        kappa = kappa.reshape(n, s)
+        return torch.where(need, kappa, torch.zeros_like(kappa))
 
     def _path(self, start: Tensor, qd_start: Tensor, cmd: Tensor, accel: Tensor) -> tuple[Tensor, Tensor]:
         """The predicted motion from (start, qd_start) under ``cmd`` for the period, then braking: states
@@ -458,10 +463,11 @@ class SafetyFilter(nn.Module):
         )
         return path, speed
 
-    def _check(self, motion: _Motion, cmd: Tensor) -> tuple[_Checked, Tensor, Tensor]:
-        """Step 7's verdict on one candidate command per row (see the module docstring), and mu and kappa
-        (N,) at the predicted end of the period. ``motion.clear`` (N, S) holds the capsule separations of q
-        (``CapsuleCollision.separations``, m; (N, 1) of inf without a capsule model).
+    def _check(self, motion: _Motion, cmd: Tensor, reasons: bool = True) -> _Checked:
+        """Step 7's verdict on one candidate command per row (see the module docstring). ``motion.clear``
+        (N, S) holds the capsule separations of q (``CapsuleCollision.separations``, m; (N, 1) of inf
+        without a capsule model). ``reasons``: every reason that applies, on every row; else only
+        ``ok`` is meant (a rung of the ladder): kappa and the capsules skip rows already failing.
 
         The arm may act on the command at once or ``latency`` cycles late ((start, qd_start) is the
         state after them), and the shorter delay is not the safer one (it ramps toward the new command
@@ -498,18 +504,23 @@ class SafetyFilter(nn.Module):
         need_late = need[:, k1:width]
         if self.latency > 0:
             need_late = need_late | need[:, width + k1 :]
-        mu1, kappa1, kappa_b = self._kappa(late[:, k1:], need_late[:, 1:])
-        bad_kappa = need_late[:, 0] & (kappa1 > th.kappa_critical / m.critical_margin)
-        singular = singular | bad_kappa | (kappa_b > th.kappa_critical / m.critical_margin).any(-1)
-        collision = self._capsule_contact(motion, paths, late, now, k1)
+        alive = torch.ones_like(limit) if reasons else ~(limit | cell | singular)
+        kappa = self._kappa(late[:, k1:], need_late & alive.unsqueeze(-1))
+        singular = singular | (kappa > th.kappa_critical / m.critical_margin).any(-1)
+        if not reasons:
+            alive = alive & ~singular
+        collision = self._capsule_contact(motion, paths, late, now, k1, alive)
         ok = ~(limit | cell | singular | collision)
-        return _Checked(ok, limit, singular, cell, collision), mu1, kappa1
+        return _Checked(ok, limit, singular, cell, collision)
 
-    def _capsule_contact(self, motion: _Motion, paths: Tensor, late: Tensor, now: Tensor, k1: int) -> Tensor:
+    def _capsule_contact(
+        self, motion: _Motion, paths: Tensor, late: Tensor, now: Tensor, k1: int, alive: Tensor
+    ) -> Tensor:
         """Step 7 (d): (N,) bool, some capsule separation falls below the clearance margin (or below
         where it starts, if less) at four states of each motion (a third into the period, its end, half
-        way through braking, the stop). Computed only on the (row, separation) pairs that could come
-        that close: none changes by more than separation_reach . travel."""
+        way through braking, the stop). Computed only on the rows where ``alive`` (N,) and there on the
+        (row, separation) pairs that could come that close: none changes by more than
+        separation_reach . travel."""
         collision = torch.zeros_like(paths[:, 0, 0], dtype=torch.bool)
         if self.collision is None:
             return collision
@@ -519,31 +530,18 @@ class SafetyFilter(nn.Module):
         travel = (paths - q.unsqueeze(1)).abs().amax(1)  # (N, 6) rad, the farthest each joint goes
         bound = travel @ self.collision.separation_reach.to(q.dtype).t()  # (N, S) m
         close = (clear - bound) < need_clear.unsqueeze(-1)  # (N, S): the separations that could
-        near = close.any(-1)
+        near = close.any(-1) & alive
         s_b = width - k1 - 3  # braking samples (then the stop, then the state at qd_stop)
         at = [k1 // 2, k1, k1 + 1 + s_b // 2, width - 2]
         probe = torch.cat([late[:, at], now[:, at]], 1) if self.latency > 0 else late[:, at]
         if torch.jit.is_scripting() or not tracing():  # only those (row, separation) pairs
             idx = near.nonzero().squeeze(-1)
             if idx.numel() > 0:
-                low = self.collision.least_separation(probe[idx], close[idx]) < need_clear[idx]
+                least = self.collision.least_separation(probe[idx].float(), close[idx]).to(q.dtype)
+                low = least < need_clear[idx] - self.float32_slack
                 collision = collision.index_copy(0, idx, low)
             return collision
         return near & (self.collision.clearance(probe).amin(-1) < need_clear)
-
-    def _recheck(self, motion: _Motion, cmd: Tensor, rows: Tensor, first: _Checked) -> _Checked:
-        """``first`` with the rows where ``rows`` (N,) is True checked again for ``cmd``."""
-        if not bool(rows.any()):
-            return first
-        idx = rows.nonzero().squeeze(-1)
-        v, _, _ = self._check(_motion_rows(motion, idx), cmd[idx])
-        return _Checked(
-            first.ok.index_copy(0, idx, v.ok),
-            first.limit.index_copy(0, idx, v.limit),
-            first.singular.index_copy(0, idx, v.singular),
-            first.cell.index_copy(0, idx, v.cell),
-            first.collision.index_copy(0, idx, v.collision),
-        )
 
     def _ladder(self, motion: _Motion, cmd: Tensor, first: _Checked) -> Tensor:
         """Step 7's scale (N,): 1 where ``cmd`` passed, else the largest of ``scales`` that passes, else 0;
@@ -554,7 +552,7 @@ class SafetyFilter(nn.Module):
             if bool(ok.all()):
                 break
             idx = (~ok).nonzero().squeeze(-1)
-            v, _, _ = self._check(_motion_rows(motion, idx), cmd[idx] * s)
+            v = self._check(_motion_rows(motion, idx), cmd[idx] * s, False)
             chosen = torch.where(v.ok, torch.full_like(scale[idx], s), torch.zeros_like(scale[idx]))
             scale = scale.index_copy(0, idx, chosen)
             ok = ok.index_copy(0, idx, v.ok)
@@ -565,7 +563,7 @@ class SafetyFilter(nn.Module):
         every row in one check. Returns (scale (N,), the verdict on ``cmd`` itself)."""
         c, n = len(self.scales) - 1, cmd.shape[0]
         cmds = torch.cat([cmd * s for s in self.scales[:-1]], 0)
-        v, _, _ = self._check(_motion_repeat(motion, c), cmds)
+        v = self._check(_motion_repeat(motion, c), cmds)
         ok = v.ok.reshape(c, n)
         scale = torch.zeros_like(cmd[:, 0])
         for i in range(c - 1, -1, -1):
@@ -616,11 +614,11 @@ class SafetyFilter(nn.Module):
         # traced (torch.export) or a few rows (a robot's B = 1): every candidate in one check, which
         # costs what one check costs there; many rows: the ladder, only on the rows that need it
         traced = (not torch.jit.is_scripting() and tracing()) or x.cmd.shape[0] <= self.small_batch
-        verdict, mu_next, kappa_next = self._predict(motion, box.qd, traced)
+        mu_next, kappa_next = self._predict(motion, box.qd)
         qd_a, response = self._algorithm5(box.qd, mu_next, kappa_next)
         alg5 = emergency_response(mu_next, kappa_next, qd_a, self.thresholds)
         qd_a, fuzzy_info = self._fuzzy_class(qd_a, mu_next, kappa_next)
-        scale, verdict = self._braking(motion, box.qd, qd_a, verdict, traced)
+        scale, verdict = self._braking(motion, qd_a, traced)
         stop = x.latched | (now == Response.EMERGENCY_STOP.value) | ~x.finite
         out = self._output(qd_a * scale.unsqueeze(-1), stop, latched is None)
         info = self._info(x, now, box, response, alg5, (mu_next, kappa_next), scale, verdict, stop)
@@ -713,15 +711,11 @@ class SafetyFilter(nn.Module):
         clear = separation.reshape(x.q.shape[0], -1).to(x.q.dtype)
         return torch.where(x.finite.unsqueeze(-1), clear, torch.full_like(clear, float("inf")))
 
-    def _predict(self, motion: _Motion, cmd: Tensor, traced: bool) -> tuple[_Checked, Tensor, Tensor]:
-        """The predicted end of the period under ``cmd``: step 7's verdict on it (many rows: the check
-        predicts the end for Algorithm 5 too) and mu, kappa there (N,)."""
-        if self.use_braking and not traced:
-            return self._check(motion, cmd)
-        no = torch.zeros_like(cmd[:, 0], dtype=torch.bool)
+    def _predict(self, motion: _Motion, cmd: Tensor) -> tuple[Tensor, Tensor]:
+        """mu and kappa (N,) at the predicted end of the period under ``cmd``, for steps 5-6."""
         q1, _ = speedj_at(motion.start, motion.qd_start, cmd, motion.accel, self.cycle_s, [self.cycles])
         mu_next, kappa_next, _ = self.kinematics.metrics(q1[:, -1])
-        return _Checked(~no, no, no, no, no), mu_next, kappa_next
+        return mu_next, kappa_next
 
     def _fuzzy_class(self, cmd: Tensor, mu: Tensor, kappa: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
         """Step 6: the fuzzy class's velocity scale on the predicted state (hard mode), with its info."""
@@ -732,17 +726,15 @@ class SafetyFilter(nn.Module):
         info = {"fuzzy_class": fz.label, "fuzzy_score": fz.score.to(cmd.dtype), "class_scale": class_scale}
         return cmd * class_scale.unsqueeze(-1), info
 
-    def _braking(
-        self, motion: _Motion, checked_cmd: Tensor, cmd: Tensor, verdict: _Checked, traced: bool
-    ) -> tuple[Tensor, _Checked]:
-        """Step 7: the largest admissible scale (N,) of ``cmd`` (1 without step 7) and its verdict.
-        ``verdict`` is the check of ``checked_cmd``; rows that steps 5-6 changed are checked again."""
+    def _braking(self, motion: _Motion, cmd: Tensor, traced: bool) -> tuple[Tensor, _Checked]:
+        """Step 7: the largest admissible scale (N,) of ``cmd`` (1 without step 7) and the verdict on
+        ``cmd`` itself."""
         if not self.use_braking:
-            return torch.ones_like(cmd[:, 0]), verdict
+            no = torch.zeros_like(cmd[:, 0], dtype=torch.bool)
+            return torch.ones_like(cmd[:, 0]), _Checked(~no, no, no, no, no)
         if traced:
             return self._every_candidate(motion, cmd)
-        changed = (cmd != checked_cmd).any(-1)  # Algorithm 5 or the fuzzy class scaled it
-        verdict = self._recheck(motion, cmd, changed, verdict)
+        verdict = self._check(motion, cmd)
         return self._ladder(motion, cmd, verdict), verdict
 
     def _output(self, cmd: Tensor, stop: Tensor, keep_latch: bool) -> Tensor:
