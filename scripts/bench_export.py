@@ -9,13 +9,14 @@
 Each is one call at B = 1 (policy.pt: ``qd_cmd = policy(q, qd, target)`` with its latch inside;
 policy.pt2 and policy.onnx: ``program(q, qd, target, latched, qd_prev)``); prints the median and 99th
 percentile of the per-call time and the ratio of the baseline's median to it. The last row is policy.pt
-of the revision before the braking-aware filter (``baseline.BEFORE_REAL_ARM``), exported and timed
-in the same run (``--skip-before`` leaves it out). A 500 Hz loop has 2 ms per step.
+of the revision before the braking-aware filter (``baseline.BEFORE_REAL_ARM``, or ``--before REV``),
+exported and timed in the same run (``--skip-before`` leaves it out). A 500 Hz loop has 2 ms per step.
 
 The policy is an untrained actor with the network sizes of ``conf/algo/ppo.yaml`` (weights do not change
 the cost), or the one in ``--checkpoint``.
 
 Usage: python scripts/bench_export.py [--threads 1] [--budget 1.0] [--checkpoint outputs/train/<run>]
+       [--skip-before | --before REV]
 """
 
 from __future__ import annotations
@@ -99,6 +100,7 @@ def main() -> None:
         "--checkpoint", default=None, help="a checkpoint or run directory (default: untrained)"
     )
     parser.add_argument("--skip-before", action="store_true", help="leave out the earlier revision's row")
+    parser.add_argument("--before", default=BEFORE_REAL_ARM, help="git revision of the last row")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     warnings.filterwarnings("ignore")
@@ -143,11 +145,11 @@ def main() -> None:
                 print(f"{name:<30}{med * 1e3:>8.3f}ms{p99 * 1e3:>8.3f}ms{base / med:>12.2f}x")
     if not args.skip_before:
         out = run_in(
-            worktree(BEFORE_REAL_ARM),
+            worktree(args.before),
             f"import sys; sys.argv = ['b', '{args.threads}', '{args.budget}']\n" + BEFORE,
         )
         med, p99 = json.loads(out.strip().splitlines()[-1])
-        label = f"policy.pt before ({BEFORE_REAL_ARM})"
+        label = f"policy.pt before ({args.before})"
         print(f"{label:<30}{med * 1e3:>8.3f}ms{p99 * 1e3:>8.3f}ms{base / med:>12.2f}x")
     print("a 500 Hz control loop has 2 ms per step; a 125 Hz one (CB3) 8 ms")
 

@@ -21,7 +21,7 @@ GROUPS = {
     "safety": ["default"],
     "curriculum": ["paper", "none"],
     "logger": ["csv", "tensorboard", "wandb", "mlflow"],
-    "experiment": ["smoke"],
+    "experiment": ["smoke", "long"],
 }
 TINY = ["experiment=smoke", "env.num_envs=64", "algo.frames_per_batch=2048", "total_frames=6144",
         "eval_episodes=16", "checkpoint_every=1"]  # fmt: skip
