@@ -41,41 +41,39 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def collection(n: int, device: str, batches: int) -> float:
-    """Env steps/s (each arm's step counts once) of whole collector batches."""
-    env, trainer = _trainer(n, device, n * STEPS)
+def _median_s(device: str, batches: int, fn) -> float:
+    """Median seconds of ``batches`` calls of ``fn`` (the device synchronized around each)."""
+    times = []
+    for _ in range(batches):
+        _sync(device)
+        t0 = time.perf_counter()
+        fn()
+        _sync(device)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _measured(n: int, device: str, frames: int, batches: int, fn) -> float:
+    """Median seconds of ``fn(trainer, batch)`` on a trainer of ``n`` arms after one collection (the
+    warm-up: first resets, lazy buffers, and the batch the update works on); then everything is shut."""
+    env, trainer = _trainer(n, device, frames)
     try:
-        trainer.collect()  # warm-up: first resets, lazy buffers
-        times = []
-        for _ in range(batches):
-            _sync(device)
-            t0 = time.perf_counter()
-            trainer.collect()
-            _sync(device)
-            times.append(time.perf_counter() - t0)
-        return n * STEPS / statistics.median(times)
+        batch = trainer.collect()
+        return _median_s(device, batches, lambda: fn(trainer, batch))
     finally:
         trainer.collector.shutdown()
         env.close()
+
+
+def collection(n: int, device: str, batches: int) -> float:
+    """Env steps/s (each arm's step counts once) of whole collector batches."""
+    return n * STEPS / _measured(n, device, n * STEPS, batches, lambda trainer, _: trainer.collect())
 
 
 def update(device: str, batches: int) -> float:
     """Frames/s of ``PPOTrainer.update`` on one batch of ``UPDATE_FRAMES``."""
-    n = 4096
-    env, trainer = _trainer(n, device, UPDATE_FRAMES)
-    try:
-        batch = trainer.collect()
-        times = []
-        for _ in range(batches):
-            _sync(device)
-            t0 = time.perf_counter()
-            trainer.update(batch.clone())
-            _sync(device)
-            times.append(time.perf_counter() - t0)
-        return UPDATE_FRAMES / statistics.median(times)
-    finally:
-        trainer.collector.shutdown()
-        env.close()
+    seconds = _measured(4096, device, UPDATE_FRAMES, batches, lambda trainer, b: trainer.update(b.clone()))
+    return UPDATE_FRAMES / seconds
 
 
 def main() -> None:
