@@ -37,6 +37,7 @@ monitor:                # backend=ursim: the safety monitor. null: conf/monitor/
   events: null          # monitor.jsonl in the run directory, every line tagged with method and episode
   console: false        # true: the live rich view of each episode; false: one log line per episode
   velocity_warning: null
+device: cpu             # backend=kinematic: cpu | cuda | cuda:N, where the arms and the controllers run
 episodes: null          # null: every row of the files, or 200 sampled pairs; N: the first N / N sampled
 seed: 12345             # sampled pairs (the env's own sampler, whole workspace); no training seed uses it
 eval:

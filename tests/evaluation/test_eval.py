@@ -212,6 +212,11 @@ def test_the_eval_config_composes_into_its_schema_and_validates():
     assert set(cfg.baselines) == {"classical", "no_safety"} and cfg.eval.starts_file is None
     with pytest.raises(ValueError, match="exactly one of"):
         EvalConfig().validate()
+    assert cfg.device == "cpu"
+    with pytest.raises(ValueError, match="device=cuda:9 is not available"):  # no machine has 10 GPUs here
+        EvalConfig(checkpoint="x", device="cuda:9").validate()
+    with pytest.raises(ValueError, match="device=cuda needs backend=kinematic"):
+        EvalConfig(checkpoint="x", backend="pybullet", device="cuda").validate()
 
 
 def test_policy_json_carries_the_runs_task_to_the_evaluation(short_run, tmp_path):

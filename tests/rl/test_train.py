@@ -44,7 +44,8 @@ def test_every_config_option_composes_and_validates(group, option):
     ("bad", "named"),
     [("algo.lrr=1e-3", "lrr"), ("algo.minibatches=7", "minibatches"), ("algo.lr=fast", "lr"),
      ("export_formats=[zip]", "export_formats"), ("safety.emergency.mu_stop=-1", "mu_stop"),
-     ("collector=ray collector.workers=3", "collector.workers")],
+     ("collector=ray collector.workers=3", "collector.workers"), ("env.device=tpu", "env.device"),
+     ("env.device=cuda:9", "env.device"), ("env=pybullet env.device=cuda", "env.device")],
 )  # fmt: skip
 def test_a_bad_override_fails_in_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys, bad, named):
     # the CLI's main in this process (a subprocess per case would import torch five times)

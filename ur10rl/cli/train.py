@@ -146,7 +146,10 @@ def _setup(cfg: TrainConfig):
         trainer.load_state_dict(state["trainer"])
         set_rng_state(state["rng"])
         if state.get("env_rng") is not None and hasattr(env, "_rng"):
-            env._rng.set_state(state["env_rng"])
+            try:
+                env._rng.set_state(state["env_rng"])
+            except RuntimeError:  # the run was on another device: its generator's state does not fit
+                log.warning("the env's sampler starts afresh: the checkpoint's generator is another device's")
         rows, ids = state["rows"], dict(state.get("tracking") or {})
         log.info("resumed from %s at %d frames", cfg.resume, trainer.frames)
     return env, trainer, rows, ids
@@ -245,7 +248,8 @@ def _held_out(cfg: TrainConfig, out: Path, curriculum: list[dict]) -> dict[str, 
     ``eval_episodes`` pairs from the whole workspace on ``eval_seed`` (no training seed uses it) per
     target set of ``eval_targets``, the kinematic simulator, the arms following speedJ at the robot's
     own acceleration (motion.acceleration, what a deployment sends) with the latency drawn per episode,
-    the policy's filter inside, every outcome judged from the executed states. The first set writes
+    the policy's filter inside, every outcome judged from the executed states; on the training env's
+    device (the pairs are drawn on the CPU, the same on every device). The first set writes
     eval.json (ur10rl-eval's document, the curriculum's stage changes and the other sets' figures),
     each other set ``held_out_<set>/eval.json``; returns the first set's policy summary, with
     ``target_sets`` (each set's figures)."""
@@ -256,6 +260,7 @@ def _held_out(cfg: TrainConfig, out: Path, curriculum: list[dict]) -> dict[str, 
         job = EvalConfig(
             checkpoint=str(out / "checkpoint.pt"), episodes=cfg.eval_episodes, seed=cfg.eval_seed,
             eval=HeldOutConfig(targets=targets), baselines=[], plots=False, trajectories=False,
+            device=cfg.env.device,
         )  # fmt: skip
         doc = evaluate(job, where, extra=extra)
         log.info("held-out evaluation, %s targets (ur10rl-eval checkpoint=%s eval.targets=%s):\n%s",

@@ -103,6 +103,22 @@ class MotionRanges:
         return self
 
 
+def device_available(name: str) -> bool:
+    """Whether torch can place tensors on device ``name`` (cpu, cuda, cuda:N) here; a malformed name
+    is not available."""
+    import torch
+
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        return False
+    if device.type == "cpu":
+        return True
+    if device.type != "cuda" or not torch.cuda.is_available():
+        return False
+    return device.index is None or device.index < torch.cuda.device_count()
+
+
 @dataclass
 class EnvConfig:
     """A simulator: ``kinematic`` (batched tensors) or ``pybullet`` (worlds in worker processes)."""
@@ -114,6 +130,14 @@ class EnvConfig:
     physics_hz: float = 240.0
     self_collision: bool = True
     gui: bool = False  # PyBullet GUI (needs a display) instead of DIRECT
-    device: str = "cpu"
+    device: str = "cpu"  # kinematic: cpu | cuda | cuda:N (the learner runs there too); pybullet: cpu
     seed: int = 0
     motion: MotionRanges = field(default_factory=MotionRanges)
+
+    def validate(self) -> EnvConfig:
+        if not device_available(self.device):
+            raise ValueError(f"env.device={self.device!r} is not available on this machine")
+        if self.name != "kinematic" and self.device != "cpu":
+            raise ValueError(f"env.device={self.device!r} needs env=kinematic ({self.name} runs on the CPU)")
+        self.motion.validate()
+        return self

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-from ur10rl.envs.config import TargetSet
+from ur10rl.envs.config import TargetSet, device_available
 
 __all__ = [
     "BASELINES",
@@ -130,6 +130,9 @@ class EvalConfig:
     # from 0 to the robot's latency_cycles).
     acceleration: float | None = None
     latency_cycles: int | None = None
+    # backend=kinematic: the device the simulated arms and the controllers run on (cpu | cuda | cuda:N);
+    # the held-out pairs are drawn on the CPU whatever it is, so that every device runs the same pairs
+    device: str = "cpu"
 
     def speedj_acceleration(self, robot: str) -> float:
         """speedJ's acceleration (rad/s^2) this evaluation runs at (see ``acceleration``)."""
@@ -166,6 +169,11 @@ class EvalConfig:
             bad.append(f"acceleration={a} and robot.acceleration={ra} disagree: give one")
         if self.latency_cycles is not None and not 0 <= self.latency_cycles <= 10:
             bad.append(f"latency_cycles must be in [0, 10], got {self.latency_cycles}")
+        if self.device != "cpu":
+            if self.backend != Backend.kinematic:
+                bad.append(f"device={self.device} needs backend=kinematic (PyBullet and robots: the CPU)")
+            elif not device_available(self.device):
+                bad.append(f"device={self.device} is not available on this machine (torch sees none)")
         r = self.robot
         if self.backend != Backend.ursim and (r.host is not None or r.model is not None):
             bad.append(f"robot.host / robot.model apply to backend=ursim, not backend={self.backend}")

@@ -104,9 +104,11 @@ def _controllers(
 ) -> tuple[dict[str, Controller], ClassicalPlanner | None]:
     from ur10rl.safety import SafetyFilter
 
+    device = torch.device(cfg.device)  # where the arms run (backend=kinematic), and so the controllers
     safety_filter = SafetyFilter.from_config(subject.safety, robot=subject.robot, dt=subject.task.dt)
+    safety_filter = safety_filter.to(device)
     accel = cfg.speedj_acceleration(subject.robot)
-    module = subject.module
+    module = subject.module.to(device)
     module.set_acceleration(accel)  # what the arms are sent: the observation and the built-in filter
     if bool(module.with_filter):
         methods: dict[str, Controller] = {"policy": from_module(module)}
@@ -125,8 +127,19 @@ def _controllers(
                                          safety_filter.margins.clearance)  # fmt: skip
         else:
             planner = ClassicalPlanner(kin64, cfg.classical, subject.task.dt)
-        methods["classical"] = guarded(planner, safety_filter, True, accel)
+        command = planner if device.type == "cpu" else _on_cpu(planner)
+        methods["classical"] = guarded(command, safety_filter, True, accel)
     return methods, planner
+
+
+def _on_cpu(command):
+    """A planner that computes on the CPU (float64 kinematics, ruckig), fed and answering on the
+    device of its inputs."""
+
+    def on_cpu(q, qd, target, previous):
+        return command(q.cpu(), qd.cpu(), target.cpu(), previous.cpu()).to(q.device)
+
+    return on_cpu
 
 
 def _reachable_pairs(cfg: EvalConfig, subject: Subject, kin64, starts, targets):

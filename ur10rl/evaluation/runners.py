@@ -58,16 +58,21 @@ class EnvRunner:
         seed: env seed (sampling, the latency draw).
         acceleration: speedJ's a (rad/s^2) every arm follows; None: the robot's ``motion.acceleration``.
         latency_cycles: the latency of every arm; None: drawn per episode from 0 to the robot's.
+        device: where the env's tensors live (kinematic: cpu or cuda; PyBullet: cpu); the controller
+            gets the state there and its command is sent from there.
     """
 
     def __init__(
         self, backend: str, task, robot: str, safety, env: dict[str, Any] | None = None, seed: int = 0,
-        acceleration: float | None = None, latency_cycles: int | None = None,
+        acceleration: float | None = None, latency_cycles: int | None = None, device: str = "cpu",
     ):  # fmt: skip
         from ur10rl.kinematics import load_robot_model
 
         self.backend, self.task, self.robot, self.safety = backend, task, robot, safety
         self.env_settings, self.seed = dict(env or {}), seed
+        if backend != "kinematic" and torch.device(device).type != "cpu":
+            raise ValueError(f"backend={backend} runs on the CPU, not on {device}")
+        self.device = str(device)
         self.dt = float(task.dt)
         motion = load_robot_model(robot).motion
         self.acceleration = motion.acceleration if acceleration is None else float(acceleration)
@@ -79,7 +84,7 @@ class EnvRunner:
         """For ``ur10rl-eval``: the backend of ``cfg`` (an ``EvalConfig``) with the run's settings."""
         return cls(
             str(cfg.backend), subject.task, subject.robot, subject.safety, subject.env, cfg.seed,
-            cfg.speedj_acceleration(subject.robot), cfg.latency_cycles,
+            cfg.speedj_acceleration(subject.robot), cfg.latency_cycles, cfg.device,
         )  # fmt: skip
 
     def close(self) -> None:
@@ -94,7 +99,7 @@ class EnvRunner:
 
         known = {k: v for k, v in self.env_settings.items() if k in ("physics_hz", "self_collision")}
         env_cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EnvConfig), known))
-        env_cfg.name = self.backend
+        env_cfg.name, env_cfg.device = self.backend, self.device
         env = build_env(env_cfg, self.task, self.robot, n, self.seed, self.safety)
         env.set_motion((self.acceleration, self.acceleration), self.latency_cycles)
         return env

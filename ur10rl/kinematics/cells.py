@@ -139,7 +139,7 @@ def _check_pairs(q_start: Tensor, target: Tensor) -> None:
 def _capsules(kin):
     from ur10rl.kinematics.collision import CapsuleCollision
 
-    return CapsuleCollision(kin.model).to(kin.dtype)
+    return CapsuleCollision(kin.model).to(device=kin.device, dtype=kin.dtype)
 
 
 def _admissible(kin, capsules, q: Tensor, min_mu: float, max_kappa: float, clearance: float):
@@ -185,13 +185,13 @@ def reachable(
     """
     from ur10rl.kinematics.ik.analytic import ik_position
 
-    anywhere = q_start is None
+    anywhere, dev = q_start is None, target.device
     if anywhere:  # every cell: the IK solutions as they come (wrapped into one turn, within the limits)
-        q_start = torch.zeros(target.shape[0], 6, dtype=target.dtype)
+        q_start = torch.zeros(target.shape[0], 6, dtype=target.dtype, device=dev)
     _check_pairs(q_start, target)
     cells, capsules = SingularityCells(kin.model), _capsules(kin)
     step = 2 * _PI / grid
-    a = torch.arange(grid, dtype=torch.float64) * step - _PI + step / 2
+    a = torch.arange(grid, dtype=torch.float64, device=dev) * step - _PI + step / 2
     q5, phi = (x.reshape(-1) for x in torch.meshgrid(a, a, indexing="ij"))
     lo, hi = kin.q_min.double(), kin.q_max.double()
     ok_all, q_all, cell_all = [], [], []
@@ -199,18 +199,18 @@ def reachable(
         start, pos = q_start[s : s + rows].double(), target[s : s + rows].double()
         sol = ik_position(kin, pos, q5, phi)
         if anywhere:
-            cell, q = torch.full((pos.shape[0], 3), -1, dtype=torch.long), sol.q
+            cell, q = torch.full((pos.shape[0], 3), -1, dtype=torch.long, device=dev), sol.q
         else:
             cell = cells.index(start)
             q = _into_cell(cells, sol.q, cell.unsqueeze(1).expand(*sol.q.shape[:-1], 3))
         good = sol.valid & torch.isfinite(q).all(-1) & ((q >= lo) & (q <= hi)).all(-1)
-        score = torch.full(good.shape, -1.0, dtype=torch.float64)
+        score = torch.full(good.shape, -1.0, dtype=torch.float64, device=dev)
         idx = good.nonzero(as_tuple=True)
         if idx[0].numel():
             fine, mu = _admissible(kin, capsules, q[idx].to(kin.dtype), min_mu, max_kappa, clearance)
             score[idx] = torch.where(fine, mu.double(), torch.full_like(mu.double(), -1.0))
         best = score.argmax(-1)
-        pick = q[torch.arange(q.shape[0]), best]
+        pick = q[torch.arange(q.shape[0], device=dev), best]
         found = score.amax(-1) >= 0.0
         ok_all.append(found)
         cell_all.append(cell)

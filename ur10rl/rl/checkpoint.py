@@ -47,11 +47,20 @@ def load_checkpoint(where: str | Path) -> dict[str, Any]:
 
 
 def rng_state() -> dict[str, Any]:
-    """The global generators a run draws from (NumPy's legacy global state included: libraries use it)."""
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}  # noqa: NPY002
+    """The global generators a run draws from (NumPy's legacy global state included: libraries use it),
+    and CUDA's per device once a run has used it (the actor samples its actions there on a GPU)."""
+    state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}  # noqa: NPY002
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore ``rng_state()``'s generators; CUDA's where the checkpoint has them and this machine has
+    as many devices (a run resumed on another machine draws CUDA numbers afresh)."""
     torch.set_rng_state(state["torch"])
     np.random.set_state(state["numpy"])  # noqa: NPY002
     random.setstate(state["python"])
+    cuda = state.get("cuda")
+    if cuda is not None and torch.cuda.is_available() and len(cuda) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(cuda)

@@ -77,6 +77,7 @@ class TrainConfig:
             bad.append(f"eval_targets must name each target set once, got {self.eval_targets}")
         if bad:
             raise ValueError("; ".join(bad))
+        self.env.validate()
         self.task.validate()
         self.safety.validate()
         if self.collector.validate().backend == "ray":

@@ -17,6 +17,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
+from torch import Tensor
 from torchrl.collectors import BaseCollector, Collector
 from torchrl.envs.batched_envs import BatchedEnvBase
 from torchrl.objectives import ClipPPOLoss
@@ -31,6 +32,9 @@ from ur10rl.rl.models import make_actor_critic
 __all__ = ["PPOConfig", "PPOTrainer"]
 
 log = logging.getLogger(__name__)
+
+# ClipPPOLoss outputs averaged over an update's steps
+STAT_KEYS = ("loss_objective", "loss_critic", "entropy", "kl_approx", "clip_fraction")
 
 
 @dataclass
@@ -57,11 +61,15 @@ class PPOConfig:
 class PPOTrainer:
     """Owns the networks, optimizer, collector and curriculum; one ``iteration`` = collect + update."""
 
-    def __init__(self, env, cfg: PPOConfig, curriculum: Curriculum, device: str = "cpu") -> None:
+    def __init__(
+        self, env, cfg: PPOConfig, curriculum: Curriculum, device: str | torch.device = "cpu"
+    ) -> None:
         self.env, self.cfg, self.curriculum = env, cfg, curriculum
-        self.actor, self.critic, self.norm = make_actor_critic(
-            OBSERVATION_SIZE, 6, list(cfg.hidden), cfg.init_std
-        )
+        self.device = torch.device(device)
+        # the networks (the shared normalizer inside) live on the learner's device before the loss and
+        # the optimizer take their parameters: GAE, the loss and the update all run there
+        actor, critic, norm = make_actor_critic(OBSERVATION_SIZE, 6, list(cfg.hidden), cfg.init_std)
+        self.actor, self.critic, self.norm = actor.to(self.device), critic.to(self.device), norm
         self.loss = ClipPPOLoss(
             self.actor, self.critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
             critic_coeff=cfg.critic_coeff, normalize_advantage=True, loss_critic_type="l2",
@@ -73,7 +81,6 @@ class PPOTrainer:
         self.iteration = 0
         self.skipped_updates = 0
         self.collector: BaseCollector | None = None
-        self.device = device
         self._apply_curriculum()
 
     # --------------------------------------------------------------------------- collection
@@ -118,32 +125,32 @@ class PPOTrainer:
         needed = [k.sample_log_prob, k.action, "observation", k.advantage, k.value_target, k.value]
         flat = batch.select(*needed, strict=False).reshape(-1)
         size = flat.shape[0] // cfg.minibatches
-        sums: dict[str, float] = {}
+        sums: dict[str, Tensor] = {}  # on the learner's device: read once, after the last step
         steps = 0
         for _ in range(cfg.epochs):
-            perm = torch.randperm(flat.shape[0])
-            for k in range(cfg.minibatches):
-                mb = flat[perm[k * size : (k + 1) * size]]
+            perm = torch.randperm(flat.shape[0], device=flat.device)
+            for i in range(cfg.minibatches):
+                mb = flat[perm[i * size : (i + 1) * size]]
                 out = self.loss(mb)
                 total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-                if not torch.isfinite(total):
-                    return self._diverged(good, "loss")
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()
                 # actor and critic clipped apart: the critic's larger gradient must not shrink the actor's
                 actor_norm = torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm)
                 critic_norm = torch.nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm)
                 grad_norm = torch.hypot(actor_norm, critic_norm)
-                if not torch.isfinite(grad_norm):
-                    return self._diverged(good, "gradient")
+                # the guard, before the step: one read of the device per minibatch
+                loss_ok, grad_ok = torch.stack([torch.isfinite(total), torch.isfinite(grad_norm)]).tolist()
+                if not (loss_ok and grad_ok):
+                    return self._diverged(good, "loss" if not loss_ok else "gradient")
                 self.optim.step()
-                for key in ("loss_objective", "loss_critic", "entropy", "kl_approx", "clip_fraction"):
-                    sums[key] = sums.get(key, 0.0) + float(out[key].detach())
-                sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
-                sums["grad_norm_actor"] = sums.get("grad_norm_actor", 0.0) + float(actor_norm)
-                sums["grad_norm_critic"] = sums.get("grad_norm_critic", 0.0) + float(critic_norm)
+                values = {key: out[key].detach() for key in STAT_KEYS}
+                values |= {"grad_norm": grad_norm, "grad_norm_actor": actor_norm}
+                values["grad_norm_critic"] = critic_norm
+                for key, value in values.items():
+                    sums[key] = sums[key] + value if key in sums else value.clone()
                 steps += 1
-        stats = {k: v / steps for k, v in sums.items()}
+        stats = dict(zip(sums, (torch.stack(list(sums.values())) / steps).tolist(), strict=True))
         self._adapt_lr(stats["kl_approx"])
         self.norm.update(batch["observation"])  # new statistics apply from the next collection on
         self._sync_collector()
