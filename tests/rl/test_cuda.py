@@ -50,7 +50,8 @@ def test_smoke_training_on_cuda_checkpoints_evaluates_and_exports(tmp_path):
 
 def test_held_out_evaluation_on_cuda_runs_the_cpu_pairs(tmp_path):
     """ur10rl-eval device=cuda draws the same pairs as on the CPU and judges them alike: the success
-    rates agree to within float rounding of a few episodes."""
+    rates agree to within float rounding of a few episodes; the classical planner (on the CPU) drives
+    arms on the device."""
     from ur10rl.cli.train import train
     from ur10rl.evaluation import EvalConfig, evaluate
 
@@ -59,9 +60,10 @@ def test_held_out_evaluation_on_cuda_runs_the_cpu_pairs(tmp_path):
     train(composed([*TINY, "export_formats=[]", "eval_targets=[cell]"]), run)
     docs = {}
     for device in ("cpu", "cuda"):
-        job = EvalConfig(checkpoint=str(run), episodes=32, baselines=[], plots=False, trajectories=False,
-                         device=device)  # fmt: skip
+        job = EvalConfig(checkpoint=str(run), episodes=32, baselines=["classical"], plots=False,
+                         trajectories=False, device=device)  # fmt: skip
         docs[device] = evaluate(job, tmp_path / device)
-    cpu, cuda = (docs[d]["methods"]["policy"] for d in ("cpu", "cuda"))
-    assert cpu["episodes"] == cuda["episodes"] == 32
-    assert abs(cpu["success_rate"] - cuda["success_rate"]) <= 3 / 32
+    for method in ("policy", "classical"):
+        cpu, cuda = (docs[d]["methods"][method] for d in ("cpu", "cuda"))
+        assert cpu["episodes"] == cuda["episodes"] == 32
+        assert abs(cpu["success_rate"] - cuda["success_rate"]) <= 3 / 32, method

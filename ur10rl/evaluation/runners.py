@@ -70,8 +70,6 @@ class EnvRunner:
 
         self.backend, self.task, self.robot, self.safety = backend, task, robot, safety
         self.env_settings, self.seed = dict(env or {}), seed
-        if backend != "kinematic" and torch.device(device).type != "cpu":
-            raise ValueError(f"backend={backend} runs on the CPU, not on {device}")
         self.device = str(device)
         self.dt = float(task.dt)
         motion = load_robot_model(robot).motion
@@ -100,7 +98,7 @@ class EnvRunner:
         known = {k: v for k, v in self.env_settings.items() if k in ("physics_hz", "self_collision")}
         env_cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EnvConfig), known))
         env_cfg.name, env_cfg.device = self.backend, self.device
-        env = build_env(env_cfg, self.task, self.robot, n, self.seed, self.safety)
+        env = build_env(env_cfg.validate(), self.task, self.robot, n, self.seed, self.safety)
         env.set_motion((self.acceleration, self.acceleration), self.latency_cycles)
         return env
 
