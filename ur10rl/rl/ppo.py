@@ -33,8 +33,9 @@ __all__ = ["PPOConfig", "PPOTrainer"]
 
 log = logging.getLogger(__name__)
 
-# ClipPPOLoss outputs averaged over an update's steps
-STAT_KEYS = ("loss_objective", "loss_critic", "entropy", "kl_approx", "clip_fraction")
+# averaged over an update's steps: ClipPPOLoss's outputs, then the gradient norms
+LOSS_KEYS = ("loss_objective", "loss_critic", "entropy", "kl_approx", "clip_fraction")
+STAT_KEYS = (*LOSS_KEYS, "grad_norm", "grad_norm_actor", "grad_norm_critic")
 
 
 @dataclass
@@ -125,8 +126,7 @@ class PPOTrainer:
         needed = [k.sample_log_prob, k.action, "observation", k.advantage, k.value_target, k.value]
         flat = batch.select(*needed, strict=False).reshape(-1)
         size = flat.shape[0] // cfg.minibatches
-        sums: dict[str, Tensor] = {}  # on the learner's device: read once, after the last step
-        steps = 0
+        steps: list[Tensor] = []  # STAT_KEYS per step, on the learner's device: read once, at the end
         for _ in range(cfg.epochs):
             perm = torch.randperm(flat.shape[0], device=flat.device)
             for i in range(cfg.minibatches):
@@ -144,13 +144,9 @@ class PPOTrainer:
                 if not (loss_ok and grad_ok):
                     return self._diverged(good, "loss" if not loss_ok else "gradient")
                 self.optim.step()
-                values = {key: out[key].detach() for key in STAT_KEYS}
-                values |= {"grad_norm": grad_norm, "grad_norm_actor": actor_norm}
-                values["grad_norm_critic"] = critic_norm
-                for key, value in values.items():
-                    sums[key] = sums[key] + value if key in sums else value.clone()
-                steps += 1
-        stats = dict(zip(sums, (torch.stack(list(sums.values())) / steps).tolist(), strict=True))
+                losses = [out[key].detach() for key in LOSS_KEYS]
+                steps.append(torch.stack([*losses, grad_norm, actor_norm, critic_norm]))
+        stats = dict(zip(STAT_KEYS, torch.stack(steps).mean(0).tolist(), strict=True))
         self._adapt_lr(stats["kl_approx"])
         self.norm.update(batch["observation"])  # new statistics apply from the next collection on
         self._sync_collector()
