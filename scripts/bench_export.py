@@ -5,6 +5,8 @@
   policy.pt:   TorchScript (``torch.jit.load``), with the filter and without it
   policy.pt2:  torch.export (``torch.export.load(...).module()``)
   policy.onnx: onnxruntime, CPU (when the onnx extra is installed)
+  policy_aoti.pt2: AOTInductor's compiled C++ (``CompiledPolicy``, B = 1; ``--skip-aoti`` leaves it out:
+               its compile takes a minute or two here, printed)
 
 Each is one call at B = 1 (policy.pt: ``qd_cmd = policy(q, qd, target)`` with its latch inside;
 policy.pt2 and policy.onnx: ``program(q, qd, target, latched, qd_prev)``); prints the median and 99th
@@ -16,7 +18,7 @@ The policy is an untrained actor with the network sizes of ``conf/algo/ppo.yaml`
 the cost), or the one in ``--checkpoint``.
 
 Usage: python scripts/bench_export.py [--threads 1] [--budget 1.0] [--checkpoint outputs/train/<run>]
-       [--skip-before | --before REV]
+       [--skip-before | --before REV] [--skip-aoti]
 """
 
 from __future__ import annotations
@@ -101,12 +103,13 @@ def main() -> None:
     )
     parser.add_argument("--skip-before", action="store_true", help="leave out the earlier revision's row")
     parser.add_argument("--before", default=BEFORE_REAL_ARM, help="git revision of the last row")
+    parser.add_argument("--skip-aoti", action="store_true", help="leave out policy_aoti.pt2 (its compile)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     warnings.filterwarnings("ignore")
     print(f"# {machine()}")
 
-    from ur10rl.export import export_run, load_trained_policy, onnx_available
+    from ur10rl.export import CompiledPolicy, export_run, load_trained_policy, onnx_available
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -135,6 +138,12 @@ def main() -> None:
             feed = {"q": q.numpy(), "qd": qd.numpy(), "target": target.numpy(), "latched": latched.numpy(),
                     "qd_prev": prev.numpy()}  # fmt: skip
             calls["policy.onnx (onnxruntime)"] = lambda: session.run(None, feed)
+        if not args.skip_aoti:
+            t0 = time.perf_counter()
+            compiled = export_run(source, folder / "aoti", formats=("aoti",))
+            print(f"# policy_aoti.pt2 compiled in {time.perf_counter() - t0:.0f} s")
+            aoti = CompiledPolicy.load(compiled["aoti"])
+            calls["policy_aoti.pt2 (AOTInductor)"] = lambda: aoti(q, qd, target)
         print(f"{'B = 1':<30}{'median':>10}{'p99':>10}{'vs baseline':>13}")
         base = None
         with torch.no_grad():

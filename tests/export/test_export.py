@@ -6,6 +6,7 @@ import importlib.metadata
 import json
 import math
 import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -266,6 +267,75 @@ def test_policy_onnx_runs_in_onnxruntime(tiny_run, tmp_path):
         assert latched_out.tolist() == ref["emergency_stop"].tolist()
 
 
+def test_policy_aoti_matches_the_program_and_keeps_its_stop(tiny_run, tmp_path):
+    """policy_aoti.pt2 (AOTInductor, B = 1): the eager step's command on NORMAL and random states, an
+    emergency stop (singular state, then a NaN) that stays through CompiledPolicy until reset(), inputs
+    of another shape or dtype refused, and the CPU it was compiled for recorded and checked."""
+    from ur10rl.export import CompiledPolicy, export_run, load_trained_policy
+    from ur10rl.export.artifacts import _polynomial_solver, cxx_compiler
+
+    if cxx_compiler() is None:
+        pytest.skip("format aoti needs a C++ compiler")
+    trained = load_trained_policy(tiny_run)
+    paths = export_run(tiny_run, tmp_path / "aoti", formats=("aoti",))
+    assert set(paths) == {"aoti", "json"} and paths["aoti"].name == "policy_aoti.pt2"
+    entry = json.loads(paths["json"].read_text())["files"]["aoti"]
+    assert entry["batch"] == {"min": 1, "max": 1} and "CompiledPolicy.load" in entry["load"]
+    assert entry["compiled_for"]["machine"] == platform.machine()
+    assert entry["compiled_for"]["torch"] == torch.__version__
+    policy = CompiledPolicy.load(paths["aoti"])
+    env = env_of(trained, 8, seed=9)
+    try:
+        env.reset()
+        q_env, target_env = env.q.clone(), env.target.clone()
+    finally:
+        env.close()
+    torch.manual_seed(0)
+    q = torch.cat([q_env, torch.tensor([READY]) + 0.3 * torch.randn(8, 6)])
+    target = torch.cat([target_env, torch.tensor([[0.6, 0.2, 0.4]]) + 0.1 * torch.randn(8, 3)])
+    qd, prev = 0.2 * torch.randn(16, 6), 0.1 * torch.randn(16, 6)
+    eager = _polynomial_solver(trained.deployed(True))  # the solver the program uses
+    no = torch.zeros(1, dtype=torch.bool)
+    moved = 0
+    for i in range(16):
+        row = slice(i, i + 1)
+        with torch.no_grad():
+            cmd, latched, response = policy.program(q[row], qd[row], target[row], no, prev[row])
+            ref = eager.step(q[row], qd[row], target[row], no, prev[row])
+        assert (cmd - ref["qd_cmd"]).abs().max() <= TOL
+        assert torch.equal(latched, ref["emergency_stop"]) and torch.equal(response, ref["current_response"])
+        moved += int(cmd.abs().max() > 0.0)
+    assert moved >= 8
+    home = torch.tensor([[0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]])  # doubly singular
+    ready, zero = torch.tensor([READY]), torch.zeros(1, 6)
+    goal = torch.tensor([[0.6, 0.2, 0.4]])
+    policy.reset()
+    assert float(policy(ready, zero, goal).abs().max()) > 0.0
+    stop = policy.step(home, zero, goal)
+    later = [policy.step(ready + 0.1 * k, zero, goal) for k in range(3)]
+    assert bool(stop["emergency_stop"]) and int(stop["current_response"]) == 3
+    assert all(bool(x["emergency_stop"]) and torch.equal(x["qd_cmd"], zero) for x in [stop, *later])
+    policy.reset()
+    assert float(policy(ready, zero, goal).abs().max()) > 0.0
+    bad = ready.clone()
+    bad[0, 2] = float("nan")
+    assert torch.equal(policy(bad, zero, goal), zero) and bool(policy.latched)
+    assert torch.equal(policy(ready, zero, goal), zero)  # still latched
+    policy.reset()
+    with pytest.raises(ValueError, match=r"q must be a \(1, 6\) float32"):
+        policy(ready.expand(2, 6), zero.expand(2, 6), goal.expand(2, 3))
+    with pytest.raises(ValueError, match="target must be"):
+        policy(ready, zero, goal.double())
+    with pytest.raises(ValueError, match="compiled for speedJ"):
+        policy.set_acceleration(2.0 * policy.acceleration)
+    meta = json.loads(paths["json"].read_text())
+    meta["files"]["aoti"]["compiled_for"]["machine"] = "riscv64"
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="compiled for machine riscv64"):
+        CompiledPolicy.load(paths["aoti"], other)
+
+
 def run_cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "ur10rl.cli.export", *args], cwd=cwd, capture_output=True,
                           text=True, timeout=300)  # fmt: skip
@@ -288,11 +358,18 @@ def test_cli_exports_and_bad_input_fails_in_one_line_writing_nothing(tiny_run, t
 
 @pytest.mark.parametrize(
     ("where", "formats", "message"),
-    [("missing", None, "no checkpoint"), ("run", ("pt", "tflite"), "unknown export format")],
+    [
+        ("missing", None, "no checkpoint"),
+        ("run", ("pt", "tflite"), "unknown export format"),
+        ("run", ("pt", "aoti"), "format aoti needs a C[+][+] compiler: /nonexistent/g[+][+]"),
+    ],
 )
-def test_export_run_rejects_bad_input_before_writing(tiny_run, tmp_path, where, formats, message):
+def test_export_run_rejects_bad_input_before_writing(
+    tiny_run, tmp_path, monkeypatch, where, formats, message
+):
     from ur10rl.export import export_run
 
+    monkeypatch.setenv("CXX", "/nonexistent/g++")  # only the aoti format asks for a compiler
     source = tiny_run if where == "run" else tmp_path / "missing"
     with pytest.raises((FileNotFoundError, ValueError), match=message):
         export_run(source, tmp_path / "dest", formats=formats)

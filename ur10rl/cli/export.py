@@ -1,7 +1,8 @@
-"""``ur10rl-export``: a checkpoint -> policy.pt, policy.pt2, policy.onnx, policy.json (``ur10rl.export``).
+"""``ur10rl-export``: a checkpoint -> policy.pt, policy.pt2, policy.onnx, policy_aoti.pt2, policy.json.
 
     ur10rl-export checkpoint=outputs/train/<run>              # files beside the checkpoint
     ur10rl-export checkpoint=<run>/checkpoint.pt out_dir=deploy formats=[pt,pt2]
+    ur10rl-export checkpoint=<run> formats=[pt,aoti]          # + the compiled one-arm file (needs g++)
     ur10rl-export checkpoint=<run> with_filter=false          # the bare policy (ablations only)
 
 A bad argument (no checkpoint, not a checkpoint, unknown format) fails with one line and a nonzero exit,

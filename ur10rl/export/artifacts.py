@@ -1,9 +1,18 @@
-"""``export_run``: checkpoint -> policy.pt (TorchScript), policy.pt2 (torch.export), policy.onnx, policy.json.
+"""``export_run``: checkpoint -> policy.pt (TorchScript), policy.pt2 (torch.export), policy.onnx,
+policy_aoti.pt2 (AOTInductor), policy.json.
 
 Every file holds the same ``DeployedPolicy`` (``module.py``). policy.pt (TorchScript) keeps the
 emergency-stop latch and the previous command inside (``qd_cmd = policy(q, qd, target)``,
-``reset()``); policy.pt2 and policy.onnx hold no state, so they are ``ExplicitState``:
+``reset()``); policy.pt2, policy.onnx and policy_aoti.pt2 hold no state, so they are ``ExplicitState``:
 ``qd_cmd, latched, current_response = program(q, qd, target, latched, qd_prev)`` (policy.json says how).
+
+policy_aoti.pt2 is the torch.export program compiled ahead of time to C++ by AOTInductor
+(``torch._inductor.aoti_compile_and_package``; load it with ``CompiledPolicy.load``, ``compiled.py``):
+the one format whose B = 1 call is not dominated by dispatching ~2,800 small ops (docs/export_eval.md).
+It is built for one arm (B = 1 exactly: a third of the compile time of a dynamic batch) as scalar
+C++ without ``-march`` (it runs on any CPU of the architecture it was built on, with the same torch;
+policy.json records both), needs a C++ compiler and takes a minute or two to compile, so it is
+written only when asked for (``formats=[aoti]``), never by default.
 Files are written into a temporary folder beside the destination and moved into place only once all
 of them are written, so a failure leaves nothing half-written.
 
@@ -11,13 +20,15 @@ Batch sizes. TorchScript keeps the kinematics' solver switch (LAPACK ``eigvalsh`
 ``POLY_MIN_BATCH`` rows, the characteristic polynomial from there on), so it takes any batch and
 matches the eager policy row for row. torch.export cannot keep a branch on the batch size (and the
 safety filter evaluates several predicted states per row), and ONNX has no eigenvalue operator: both
-use the characteristic-polynomial solver everywhere, for 1 <= B <= ``EXPLICIT_MAX_BATCH``.
+use the characteristic-polynomial solver everywhere, for 1 <= B <= ``EXPLICIT_MAX_BATCH``;
+policy_aoti.pt2 likewise, for B = 1.
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -29,15 +40,20 @@ from ur10rl.export.load import TrainedPolicy, load_trained_policy
 from ur10rl.export.metadata import policy_metadata
 from ur10rl.export.module import ExplicitState
 
-__all__ = ["FORMATS", "export_policy", "export_run", "onnx_available"]
+__all__ = ["DEFAULT_FORMATS", "FORMATS", "cxx_compiler", "export_policy", "export_run", "onnx_available"]
 
-FORMATS = ("pt", "pt2", "onnx")
+FORMATS = ("pt", "pt2", "onnx", "aoti")
+DEFAULT_FORMATS = ("pt", "pt2", "onnx")  # formats=None: aoti compiles C++ for minutes, only when asked
 INPUT_NAMES = ("q", "qd", "target", "latched", "qd_prev")  # policy.pt2 / policy.onnx
 OUTPUT_NAMES = ("qd_cmd", "latched_out", "current_response")
 #: The largest batch of policy.pt2 and policy.onnx: tracing fixes the filter's batched passes (several
 #: predicted states per row, chunked capsule and fuzzy passes) for batches up to this.
 EXPLICIT_MAX_BATCH = 255
-FILES = {"pt": "policy.pt", "pt2": "policy.pt2", "onnx": "policy.onnx", "json": "policy.json"}
+FILES = {
+    "pt": "policy.pt", "pt2": "policy.pt2", "onnx": "policy.onnx", "aoti": "policy_aoti.pt2",
+    "json": "policy.json",
+}  # fmt: skip
+LIMITS = {"pt": None, "pt2": EXPLICIT_MAX_BATCH, "onnx": EXPLICIT_MAX_BATCH, "aoti": 1}  # largest batch
 
 
 def onnx_available() -> bool:
@@ -45,6 +61,11 @@ def onnx_available() -> bool:
     import importlib.util
 
     return all(importlib.util.find_spec(name) is not None for name in ("onnx", "onnxscript"))
+
+
+def cxx_compiler() -> str | None:
+    """The C++ compiler AOTInductor would call (``$CXX``, else g++), if it is on the PATH."""
+    return shutil.which(os.environ.get("CXX", "g++"))
 
 
 def _example(batch: int = 2) -> tuple[torch.Tensor, ...]:
@@ -102,6 +123,15 @@ def _polynomial_solver(module: torch.nn.Module) -> torch.nn.Module:
     return module
 
 
+def _write_aoti(module: torch.nn.Module, path: Path) -> None:
+    """policy_aoti.pt2: ``ExplicitState`` traced at B = 1 (static shapes) and compiled by AOTInductor."""
+    program = torch.export.export(ExplicitState(_polynomial_solver(module)), _example(1))
+    # scalar C++ without -march: at B = 1 no loop is long enough to vectorize (the compile is 1.5x
+    # faster, the call 0.04 ms slower), and the file runs on any CPU of this architecture
+    with torch._inductor.config.patch({"cpp.vec_isa_ok": False, "cpp.march": ""}):
+        torch._inductor.aoti_compile_and_package(program, package_path=str(path))
+
+
 def _write_onnx(program: torch.export.ExportedProgram, path: Path) -> None:
     # optimize=False: onnxruntime optimizes the graph itself when it loads it, and the export is 2x faster
     torch.onnx.export(
@@ -123,12 +153,13 @@ def export_policy(
         trained: a loaded checkpoint (``load_trained_policy``).
         out_dir: destination folder (created).
         with_filter: include the safety filter (default) or export the bare policy.
-        formats: any of ``FORMATS``; None: all, ONNX only where ``onnx_available()``.
+        formats: any of ``FORMATS``; None: ``DEFAULT_FORMATS`` (ONNX only where ``onnx_available()``).
 
     Raises:
-        ValueError: an unknown format, or "onnx" asked for without the ``onnx`` extra.
+        ValueError: an unknown format, "onnx" asked for without the ``onnx`` extra, or "aoti" without
+            a C++ compiler.
     """
-    wanted = tuple(formats) if formats is not None else FORMATS
+    wanted = tuple(formats) if formats is not None else DEFAULT_FORMATS
     unknown = sorted(set(wanted) - set(FORMATS))
     if unknown:
         raise ValueError(f"unknown export format(s) {unknown}; expected some of {list(FORMATS)}")
@@ -136,8 +167,12 @@ def export_policy(
         if formats is not None:
             raise ValueError("format onnx needs the onnx extra: pip install 'ur10rl[onnx]'")
         wanted = tuple(f for f in wanted if f != "onnx")
+    if "aoti" in wanted and cxx_compiler() is None:
+        raise ValueError(
+            f"format aoti needs a C++ compiler: {os.environ.get('CXX', 'g++')} is not on the PATH "
+            "(set CXX, or apt install g++)"
+        )
     module = trained.deployed(with_filter)
-    limits = {"pt": None, "pt2": EXPLICIT_MAX_BATCH, "onnx": EXPLICIT_MAX_BATCH}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out))
@@ -149,9 +184,11 @@ def export_policy(
                 _write_torchscript(module, path)
             elif fmt == "pt2":
                 torch.export.save(program, str(path))
+            elif fmt == "aoti":
+                _write_aoti(module, path)
             else:
                 _write_onnx(program, path)
-        meta = policy_metadata(trained, with_filter, {f: (FILES[f], limits[f]) for f in wanted})
+        meta = policy_metadata(trained, with_filter, {f: (FILES[f], LIMITS[f]) for f in wanted})
         (staging / FILES["json"]).write_text(json.dumps(meta, indent=2) + "\n")
         written = {}
         for key in (*wanted, "json"):
@@ -178,8 +215,8 @@ def export_run(
         formats: see ``export_policy``.
 
     Returns:
-        {"pt": .../policy.pt, "pt2": .../policy.pt2, "onnx": .../policy.onnx, "json": .../policy.json}
-        (only the formats written).
+        {"pt": .../policy.pt, "pt2": .../policy.pt2, "onnx": .../policy.onnx,
+        "aoti": .../policy_aoti.pt2, "json": .../policy.json} (only the formats written).
     """
     trained = load_trained_policy(checkpoint)
     return export_policy(

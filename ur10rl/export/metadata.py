@@ -28,11 +28,65 @@ LATCH = {
 }
 
 
+LOAD = {
+    "pt": "torch.jit.load(path)",
+    "pt2": "torch.export.load(path).module()",
+    "onnx": "onnxruntime.InferenceSession(path)",
+    "aoti": "ur10rl.export.CompiledPolicy.load(path), or torch._inductor.aoti_load_package(path) with "
+    "AOTI_RUNTIME_CHECK_INPUTS=1 set (else a wrong shape is not caught)",
+}
+
+
+def _compiled_for() -> dict[str, Any]:
+    """What policy_aoti.pt2 runs on: its code is scalar C++ without -march (``artifacts._write_aoti``),
+    so any CPU of this architecture, linked against this torch (the CPU model is for the record)."""
+    model = platform.processor() or None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import torch
+
+    return {"machine": platform.machine(), "torch": torch.__version__, "built_on": model}
+
+
+def _file_entry(fmt: str, name: str, limit: int | None) -> dict[str, Any]:
+    entry = {
+        "file": name,
+        "load": LOAD[fmt],
+        "batch": {"min": 1, "max": limit},
+        "latch": LATCH["pt"] if fmt == "pt" else LATCH["explicit"],
+        "signature": "qd_cmd = policy(q, qd, target)"
+        if fmt == "pt"
+        else "qd_cmd, latched_out, current_response = program(q, qd, target, latched, qd_prev)",
+    }
+    if fmt == "aoti":
+        entry["compiled_for"] = _compiled_for()
+    return entry
+
+
 def _version(name: str) -> str | None:
     try:
         return importlib.metadata.version(name)
     except importlib.metadata.PackageNotFoundError:
         return None
+
+
+def _cxx_version() -> str | None:
+    """The first line of ``$CXX --version`` (AOTInductor's compiler)."""
+    import os
+    import subprocess
+
+    try:
+        out = subprocess.run(
+            [os.environ.get("CXX", "g++"), "--version"], capture_output=True, text=True, timeout=30
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.splitlines()[0] if out.returncode == 0 and out.stdout else None
 
 
 def _sha256(path: Path) -> str:
@@ -92,23 +146,14 @@ def policy_metadata(
         "horizon_s": task.get("horizon_s"),
         "task": dict(task),  # the run's TaskConfig: ur10rl-eval policy= draws the same kind of pairs
         "observation": {"size": OBSERVATION_SIZE, "layout": layout},
-        "files": {
-            fmt: {
-                "file": name,
-                "batch": {"min": 1, "max": limit},
-                "latch": LATCH["pt"] if fmt == "pt" else LATCH["explicit"],
-                "signature": "qd_cmd = policy(q, qd, target)"
-                if fmt == "pt"
-                else "qd_cmd, latched_out, current_response = program(q, qd, target, latched, qd_prev)",
-            }
-            for fmt, (name, limit) in files.items()
-        },
+        "files": {fmt: _file_entry(fmt, name, limit) for fmt, (name, limit) in files.items()},
         "versions": {
             "ur10rl": _version("ur10rl"),
             "torch": _version("torch"),
             "torchrl": _version("torchrl"),
             "tensordict": _version("tensordict"),
             "onnx": _version("onnx") if "onnx" in files else None,
+            "cxx": _cxx_version() if "aoti" in files else None,
             "python": platform.python_version(),
         },
         "source": {
