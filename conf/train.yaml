@@ -1,4 +1,5 @@
-# ur10rl-train: PPO with curriculum on the reach task. One group per concern; override from the CLI.
+# ur10rl-train: PPO on the reach task (curriculum=paper: the paper's stages). One group per concern;
+# override from the CLI.
 defaults:
   - train_schema
   - robot: ur10
@@ -7,13 +8,14 @@ defaults:
   - safety: default
   - algo: ppo
   - collector: local
-  - curriculum: paper
+  - curriculum: none      # whole workspace from the start: 5 points above paper's in 15 min
   - logger: csv
   - _self_
   - optional experiment: null
 
 # With 4096 parallel envs the paper's window of 20 finished episodes fills with the first quick
-# finishers of one batch and skips stages on noise: the trainer's default window is one episode per env.
+# finishers of one batch and skips stages on noise: the trainer's window is one episode per env
+# (curriculum=paper; none has one stage, which never advances).
 curriculum:
   window: 4096
 

@@ -14,7 +14,7 @@ Every key the YAML sets is checked, recursively through nested dataclasses:
   e.g. ``curriculum.window``, only where ``TrainConfig`` has no default for the group).
 
 Alternatives are not the defaults and differ on purpose: conf/robot/ur10e.yaml, conf/task/paper_xz.yaml,
-conf/curriculum/none.yaml, conf/experiment/smoke.yaml, conf/logger/{wandb,mlflow,tensorboard}.yaml,
+conf/curriculum/paper.yaml, conf/experiment/smoke.yaml, conf/logger/{wandb,mlflow,tensorboard}.yaml,
 conf/env/pybullet.yaml, conf/collector/ray.yaml. Only the default member of each group (the one
 ``conf/train.yaml``'s ``defaults`` list names) is compared in full. An alternative is compared only on
 the keys the default member does not set (conf/env/pybullet.yaml's ``num_workers``...,
@@ -184,7 +184,7 @@ PAIRS = [
     Pair(TaskConfig, "task/reach3d.yaml", skip=frozenset({"weights"})),
     Pair(SafetyConfig, "safety/default.yaml"),
     Pair(PPOConfig, "algo/ppo.yaml"),
-    Pair(CurriculumConfig, "curriculum/paper.yaml"),
+    Pair(CurriculumConfig, "curriculum/none.yaml"),
     Pair(LoggerConfig, "logger/csv.yaml"),
     Pair(CollectorConfig, "collector/local.yaml"),
     Pair(CollectorConfig, "collector/ray.yaml", beside="collector/local.yaml"),
@@ -255,5 +255,10 @@ def test_backend_defaults_are_none_where_the_other_backend_does_not_use_the_fiel
         assert own <= keys and not (set(defaulted) - own) & keys, backend
 
 
-def test_curriculum_default_stages_are_paper_yaml_s():
-    assert _plain(CurriculumConfig().stages) == _load("curriculum/paper.yaml")["stages"]
+def test_the_paper_curriculum_is_paper_yaml():
+    paper = CurriculumConfig.paper()
+    assert _plain(paper.stages) == _load("curriculum/paper.yaml")["stages"]
+    assert (paper.name, paper.window) == (
+        _load("curriculum/paper.yaml")["name"],
+        _load("curriculum/paper.yaml")["window"],
+    )

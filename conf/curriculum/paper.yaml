@@ -1,5 +1,6 @@
 # The paper's curriculum (§IV.C, Algorithm 3): target radius around the start TCP and the success rate
-# over the last `window` finished episodes that advances past each stage.
+# over the last `window` finished episodes that advances past each stage. curriculum=paper (make train
+# uses none: docs/training.md measures both).
 name: paper
 window: 20
 stages:

@@ -34,6 +34,17 @@ def env_of(trained, n: int, seed: int, acceleration: float = 4.0):
     )
 
 
+def env_starts(trained, n: int, seed: int = 9) -> tuple[torch.Tensor, torch.Tensor]:
+    """(q (n, 6), target (n, 3)) of the run's env after a reset: NORMAL states (Algorithm 5 at rest)
+    away from the filter's thresholds, as the env starts them."""
+    env = env_of(trained, n, seed=seed)
+    try:
+        env.reset()
+        return env.q.clone(), env.target.clone()
+    finally:
+        env.close()
+
+
 def test_export_writes_the_files_and_the_metadata(tiny_run, exported):
     from ur10rl.kinematics import load_robot_model
 
@@ -243,13 +254,7 @@ def test_policy_onnx_runs_in_onnxruntime(tiny_run, tmp_path):
     trained = load_trained_policy(tiny_run)
     paths = export_run(tiny_run, tmp_path / "onnx", formats=("onnx",))
     session = ort.InferenceSession(str(paths["onnx"]), providers=["CPUExecutionProvider"])
-    # NORMAL states (Algorithm 5 at rest) away from the filter's thresholds, as the env starts them
-    env = env_of(trained, 32, seed=9)
-    try:
-        env.reset()
-        q, target = env.q.clone(), env.target.clone()
-    finally:
-        env.close()
+    q, target = env_starts(trained, 32)
     qd = 0.05 * torch.randn(32, 6)
     eager = _polynomial_solver(trained.deployed(True))  # the solver the ONNX graph uses
     for rows in (slice(0, 1), slice(0, 32)):
@@ -284,12 +289,7 @@ def test_policy_aoti_matches_the_program_and_keeps_its_stop(tiny_run, tmp_path):
     assert entry["compiled_for"]["machine"] == platform.machine()
     assert entry["compiled_for"]["torch"] == torch.__version__
     policy = CompiledPolicy.load(paths["aoti"])
-    env = env_of(trained, 8, seed=9)
-    try:
-        env.reset()
-        q_env, target_env = env.q.clone(), env.target.clone()
-    finally:
-        env.close()
+    q_env, target_env = env_starts(trained, 8)
     torch.manual_seed(0)
     q = torch.cat([q_env, torch.tensor([READY]) + 0.3 * torch.randn(8, 6)])
     target = torch.cat([target_env, torch.tensor([[0.6, 0.2, 0.4]]) + 0.1 * torch.randn(8, 3)])

@@ -103,7 +103,7 @@ def test_updates_fit_the_critic_to_a_fixed_batch():
     trainer = PPOTrainer(
         env,
         PPOConfig(frames_per_batch=4096, epochs=2, minibatches=2),
-        Curriculum(CurriculumConfig.whole_workspace()),
+        Curriculum(CurriculumConfig()),
     )
     fixed = trainer.collect()
     with torch.no_grad():
@@ -130,7 +130,7 @@ def test_divergence_guard_skips_a_non_finite_update_and_restores_the_weights():
     trainer = PPOTrainer(
         env,
         PPOConfig(frames_per_batch=512, epochs=1, minibatches=1),
-        Curriculum(CurriculumConfig.whole_workspace()),
+        Curriculum(CurriculumConfig()),
     )
     batch = trainer.collect()
     batch["next", "reward"][0, 0] = float("nan")

@@ -40,7 +40,7 @@ class TrainConfig:
     keeps them equal). A group's node defaults to its dataclass, whose defaults are the group member
     ``conf/train.yaml`` picks; ``robot``, ``safety`` and ``curriculum`` have no default here: their
     group files are the only source (the robot description; Algorithm 5's numbers; ``conf/train.yaml``
-    changes ``conf/curriculum/paper.yaml``'s window)."""
+    changes the curriculum's window)."""
 
     robot: dict[str, Any] = MISSING  # conf/robot/ur10.yaml: a RobotModel description
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -48,7 +48,7 @@ class TrainConfig:
     safety: SafetyConfig = MISSING  # conf/safety/default.yaml: Algorithm 5, the filter, the fuzzy layer
     algo: PPOConfig = field(default_factory=PPOConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)  # conf/collector/local.yaml
-    curriculum: CurriculumConfig = MISSING  # conf/curriculum/paper.yaml, window from conf/train.yaml
+    curriculum: CurriculumConfig = MISSING  # conf/curriculum/none.yaml, window from conf/train.yaml
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
     total_frames: int = 60_000_000

@@ -35,18 +35,21 @@ class Stage:
 
 @dataclass
 class CurriculumConfig:
-    """The stages (``conf/curriculum/*.yaml``); the defaults are the paper's (``paper.yaml``, §IV.C)."""
+    """The stages (``conf/curriculum/*.yaml``). The defaults are ``none.yaml``, ``make train``'s: one
+    stage, targets anywhere (under its 15 minutes the paper's stages cost about 5 points of held-out
+    success, docs/training.md); ``paper()`` is the paper's (``paper.yaml``, §IV.C)."""
 
-    name: str = "paper"
+    name: str = "none"
     window: int = 20
-    stages: list[Stage] = field(
-        default_factory=lambda: [Stage(0.10, 0.60), Stage(0.15, 0.70), Stage(0.20, 0.80), Stage(None, 0.85)]
-    )
+    stages: list[Stage] = field(default_factory=lambda: [Stage(None, 1.0)])
 
     @classmethod
-    def whole_workspace(cls) -> CurriculumConfig:
-        """No curriculum (``none.yaml``): one stage, targets anywhere."""
-        return cls(name="none", stages=[Stage(None, 1.0)])
+    def paper(cls) -> CurriculumConfig:
+        """The paper's four stages (``paper.yaml``): target radii 0.10, 0.15, 0.20 m, then anywhere."""
+        return cls(
+            name="paper",
+            stages=[Stage(0.10, 0.60), Stage(0.15, 0.70), Stage(0.20, 0.80), Stage(None, 0.85)],
+        )
 
 
 class Curriculum:
