@@ -243,6 +243,24 @@ def test_export_without_the_filter_returns_the_bare_command(tiny_run, tmp_path):
         assert not bool(bare.with_filter)
 
 
+def test_adding_a_format_keeps_the_others_in_policy_json(tiny_run, tmp_path):
+    """A second export into the same folder (formats=[pt2] after [pt]) lists both files; one of the
+    other kind (with the filter, after the bare policy) lists only its own, and a file gone is dropped."""
+    from ur10rl.export import export_run
+
+    out = tmp_path / "deploy"
+    files = lambda: json.loads((out / "policy.json").read_text())["files"]  # noqa: E731
+    export_run(tiny_run, out, with_filter=False, formats=("pt",))
+    export_run(tiny_run, out, with_filter=False, formats=("pt2",))
+    assert set(files()) == {"pt", "pt2"} and files()["pt"]["file"] == "policy.pt"
+    (out / "policy.pt2").unlink()
+    export_run(tiny_run, out, with_filter=False, formats=("pt",))
+    assert set(files()) == {"pt"}
+    export_run(tiny_run, out, with_filter=False, formats=("pt2",))
+    export_run(tiny_run, out, with_filter=True, formats=("pt",))  # another policy: pt2 is not its
+    assert set(files()) == {"pt"}
+
+
 @pytest.mark.slow
 def test_policy_onnx_runs_in_onnxruntime(tiny_run, tmp_path):
     ort = pytest.importorskip("onnxruntime")

@@ -189,6 +189,7 @@ def export_policy(
             else:
                 _write_onnx(program, path)
         meta = policy_metadata(trained, with_filter, {f: (FILES[f], LIMITS[f]) for f in wanted})
+        meta["files"] = {**_kept_files(out, meta, wanted), **meta["files"]}
         (staging / FILES["json"]).write_text(json.dumps(meta, indent=2) + "\n")
         written = {}
         for key in (*wanted, "json"):
@@ -198,6 +199,23 @@ def export_policy(
         return written
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+def _kept_files(out: Path, meta: dict[str, Any], wanted: tuple[str, ...]) -> dict[str, Any]:
+    """The entries of ``out``'s policy.json for files this export does not rewrite, where that file
+    is still there and came from the same checkpoint, with or without the filter as this one: adding
+    a format (``formats=[aoti]`` after ``make train``'s pt and pt2) keeps the others documented."""
+    try:
+        old = json.loads((out / FILES["json"]).read_text())
+        same = (
+            old["source"]["checkpoint_sha256"] == meta["source"]["checkpoint_sha256"]
+            and old["safety_filter"]["included"] == meta["safety_filter"]["included"]
+        )
+        files = old["files"] if same else {}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    kept = {fmt: e for fmt, e in files.items() if fmt in FILES and fmt != "json" and fmt not in wanted}
+    return {fmt: e for fmt, e in kept.items() if e.get("file") == FILES[fmt] and (out / FILES[fmt]).is_file()}
 
 
 def export_run(
