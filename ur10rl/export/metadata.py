@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import os
 import platform
+import subprocess
 from pathlib import Path
 from typing import Any
+
+import torch
 
 from ur10rl.export.load import TrainedPolicy
 
@@ -48,9 +52,7 @@ def _compiled_for() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    import torch
-
-    return {"machine": platform.machine(), "torch": torch.__version__, "built_on": model}
+    return {"machine": platform.machine(), "torch": torch.__version__, "built_on": model, "cxx": _cxx()}
 
 
 def _file_entry(fmt: str, name: str, limit: int | None) -> dict[str, Any]:
@@ -75,11 +77,8 @@ def _version(name: str) -> str | None:
         return None
 
 
-def _cxx_version() -> str | None:
-    """The first line of ``$CXX --version`` (AOTInductor's compiler)."""
-    import os
-    import subprocess
-
+def _cxx() -> str | None:
+    """The first line of ``$CXX --version`` (AOTInductor's compiler, g++ by default)."""
     try:
         out = subprocess.run(
             [os.environ.get("CXX", "g++"), "--version"], capture_output=True, text=True, timeout=30
@@ -153,7 +152,6 @@ def policy_metadata(
             "torchrl": _version("torchrl"),
             "tensordict": _version("tensordict"),
             "onnx": _version("onnx") if "onnx" in files else None,
-            "cxx": _cxx_version() if "aoti" in files else None,
             "python": platform.python_version(),
         },
         "source": {
