@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -37,7 +36,7 @@ from typing import Any
 import torch
 
 from ur10rl.export.load import TrainedPolicy, load_trained_policy
-from ur10rl.export.metadata import policy_metadata
+from ur10rl.export.metadata import cxx_name, policy_metadata
 from ur10rl.export.module import ExplicitState
 
 __all__ = ["DEFAULT_FORMATS", "FORMATS", "cxx_compiler", "export_policy", "export_run", "onnx_available"]
@@ -64,8 +63,8 @@ def onnx_available() -> bool:
 
 
 def cxx_compiler() -> str | None:
-    """The C++ compiler AOTInductor would call (``$CXX``, else g++), if it is on the PATH."""
-    return shutil.which(os.environ.get("CXX", "g++"))
+    """The path of the C++ compiler AOTInductor would call (``$CXX``, else g++), if it is on the PATH."""
+    return shutil.which(cxx_name())
 
 
 def _example(batch: int = 2) -> tuple[torch.Tensor, ...]:
@@ -169,8 +168,7 @@ def export_policy(
         wanted = tuple(f for f in wanted if f != "onnx")
     if "aoti" in wanted and cxx_compiler() is None:
         raise ValueError(
-            f"format aoti needs a C++ compiler: {os.environ.get('CXX', 'g++')} is not on the PATH "
-            "(set CXX, or apt install g++)"
+            f"format aoti needs a C++ compiler: {cxx_name()} is not on the PATH (set CXX, or apt install g++)"
         )
     module = trained.deployed(with_filter)
     out = Path(out_dir)

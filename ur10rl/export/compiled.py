@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import platform
 from pathlib import Path
 from typing import Any
 
@@ -57,8 +58,6 @@ class CompiledPolicy:
             ValueError: policy.json does not list this file as the aoti format, or it was compiled for
                 another CPU architecture or torch version than this one's.
         """
-        import platform
-
         path = Path(path)
         meta_path = Path(metadata) if metadata is not None else path.with_name("policy.json")
         for p in (path, meta_path):

@@ -77,12 +77,15 @@ def _version(name: str) -> str | None:
         return None
 
 
+def cxx_name() -> str:
+    """The C++ compiler AOTInductor calls: ``$CXX``, else g++."""
+    return os.environ.get("CXX", "g++")
+
+
 def _cxx() -> str | None:
-    """The first line of ``$CXX --version`` (AOTInductor's compiler, g++ by default)."""
+    """The first line of ``cxx_name() --version``."""
     try:
-        out = subprocess.run(
-            [os.environ.get("CXX", "g++"), "--version"], capture_output=True, text=True, timeout=30
-        )
+        out = subprocess.run([cxx_name(), "--version"], capture_output=True, text=True, timeout=30)
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout.splitlines()[0] if out.returncode == 0 and out.stdout else None
