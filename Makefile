@@ -26,7 +26,8 @@ test: lint
 	$(PY) scripts/make_urdf.py --check
 	$(PY) -m pytest -q
 
-# The main job: PPO with the paper's curriculum on the kinematic env, then a held-out evaluation.
+# The main job: PPO on the kinematic env (ARGS=curriculum=paper: the paper's stages), then a held-out
+# evaluation and the export.
 train: install
 	$(VENV)/bin/ur10rl-train $(ARGS)
 

@@ -1,6 +1,7 @@
-"""``ur10rl-train``: PPO with curriculum stages on the reach task (what ``make train`` runs).
+"""``ur10rl-train``: PPO on the reach task, optionally with curriculum stages (what ``make train`` runs).
 
-    ur10rl-train                                   # conf/train.yaml
+    ur10rl-train                                   # conf/train.yaml (targets anywhere from the start)
+    ur10rl-train curriculum=paper                  # the paper's four stages (Algorithm 3)
     ur10rl-train experiment=smoke                  # a small end-to-end run
     ur10rl-train env=pybullet algo.lr=3e-4 logger=wandb seed=3
     ur10rl-train -m seed=0,1,2                     # one self-contained directory per run
