@@ -11,8 +11,9 @@ checkpoint: null      # required: a checkpoint.pt or the run directory that hold
 out_dir: null         # null: beside the checkpoint (the run directory)
 with_filter: true     # false: the bare policy, without the SafetyFilter (the ablation; never for a robot)
 formats: null         # null: pt, pt2 and, with the onnx extra installed, onnx; or a subset, e.g. [pt];
-                      # aoti (policy_aoti.pt2: compiled C++, one arm, ~0.2 ms a call) only when named:
-                      # it needs g++, compiles for a minute or two, and runs on this machine's CPU only
+                      # aoti (policy_aoti.pt2: compiled C++, one arm, 0.3-0.5 ms a call here) only when
+                      # named: it needs g++, compiles for a minute or two, and runs on CPUs of this
+                      # architecture with this torch (CompiledPolicy.load checks both)
 
 # The tool writes only its policy files: no Hydra run directory, no log file.
 hydra:

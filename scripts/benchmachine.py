@@ -2,16 +2,10 @@
 
 from __future__ import annotations
 
-import platform
-
 import torch
+
+from ur10rl.machine import cpu_model
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine() or "cpu"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}, {torch.get_num_threads()} torch thread(s), torch {torch.__version__}"
+    return f"{cpu_model()}, {torch.get_num_threads()} torch thread(s), torch {torch.__version__}"

@@ -22,7 +22,7 @@ def test_version_is_exposed():
 
 # data-flow order (README): a module may import from its own layer and the ones before it only
 LAYERS = {
-    "paths": 0, "outcome": 0, "motion": 0, "kinematics": 1, "safety": 2, "envs": 3, "rl": 4,
+    "paths": 0, "outcome": 0, "machine": 0, "motion": 0, "kinematics": 1, "safety": 2, "envs": 3, "rl": 4,
     "export": 5, "robot": 5, "standin": 6, "evaluation": 6, "cli": 7,
 }  # fmt: skip
 

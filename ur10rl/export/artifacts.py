@@ -212,7 +212,7 @@ def _kept_files(out: Path, meta: dict[str, Any], wanted: tuple[str, ...]) -> dic
         files = old["files"] if same else {}
     except (OSError, ValueError, KeyError, TypeError):
         return {}
-    kept = {fmt: e for fmt, e in files.items() if fmt in FILES and fmt != "json" and fmt not in wanted}
+    kept = {fmt: e for fmt, e in files.items() if fmt in FORMATS and fmt not in wanted}
     return {fmt: e for fmt, e in kept.items() if e.get("file") == FILES[fmt] and (out / FILES[fmt]).is_file()}
 
 

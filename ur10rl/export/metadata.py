@@ -13,6 +13,7 @@ from typing import Any
 import torch
 
 from ur10rl.export.load import TrainedPolicy
+from ur10rl.machine import cpu_model
 
 __all__ = ["SCHEMA", "policy_metadata"]
 
@@ -44,15 +45,7 @@ LOAD = {
 def _compiled_for() -> dict[str, Any]:
     """What policy_aoti.pt2 runs on: its code is scalar C++ without -march (``artifacts._write_aoti``),
     so any CPU of this architecture, linked against this torch (the CPU model is for the record)."""
-    model = platform.processor() or None
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"machine": platform.machine(), "torch": torch.__version__, "built_on": model, "cxx": _cxx()}
+    return {"machine": platform.machine(), "torch": torch.__version__, "built_on": cpu_model(), "cxx": _cxx()}
 
 
 def _file_entry(fmt: str, name: str, limit: int | None) -> dict[str, Any]:
