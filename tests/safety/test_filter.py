@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ur10rl.kinematics import load_kinematics
-from ur10rl.motion import braking_distance, speedj_period
+from ur10rl.motion import braking_distance, speedj_cycle, speedj_period
 from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency_response, load_safety_config
 
 DT = 0.05
@@ -140,6 +140,44 @@ def test_a_command_into_a_limit_is_cut_to_what_braking_allows():
     assert float(stop[0, 0]) <= float(KIN.q_max[0]) - 0.02 + 1e-9
     away, info = f(q, torch.zeros_like(qd), -qd)
     assert torch.allclose(away, -qd) and not bool(info["position_limited"])
+
+
+def test_the_predicted_motion_is_what_the_cycles_do():
+    # step 7's states (``_path``, built as start + alpha qd + beta (cmd - qd)) against speedJ iterated
+    # cycle by cycle: the period's samples, the stop, the braking line between, and where it is at qd_stop
+    f = make()
+    g = torch.Generator().manual_seed(5)
+    n = 300
+    start = KIN.q_min + (KIN.q_max - KIN.q_min) * torch.rand(n, 6, generator=g, dtype=torch.float64)
+    qd = 3.0 * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    cmd = 3.0 * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    accel = torch.exp(
+        torch.empty(n, 1, dtype=torch.float64).uniform_(math.log(1.0), math.log(40.0), generator=g)
+    )
+    accel = torch.minimum(accel, KIN.qdd_max)
+    path, speed = f._path(start, qd, cmd, accel)
+    x, v, states, speeds = start, qd, {}, {}
+    for k in range(1, f.follow_samples[-1] + 1):
+        x, v = speedj_cycle(x, v, cmd, accel, f.cycle_s)
+        states[k], speeds[k] = x, v.abs().amax(-1)
+    q1, v1 = x, v
+    for _ in range(int(40 * 3.0 / f.cycle_s)):  # to rest from 3 rad/s at >= 1 rad/s^2, with room
+        x, v = speedj_cycle(x, v, torch.zeros_like(v), accel, f.cycle_s)
+    assert bool((v == 0).all())
+    k1, s_b = len(f.follow_samples), f.brake_share.shape[0]
+    assert path.shape == (n, k1 + s_b + 3, 6) and speed.shape == (n, k1 + s_b + 3)
+    assert torch.equal(path[:, 0], start) and torch.allclose(speed[:, 0], qd.abs().amax(-1))
+    for i, k in enumerate(f.follow_samples):
+        assert torch.allclose(path[:, 1 + i], states[k], rtol=0, atol=1e-9)
+        assert torch.allclose(speed[:, 1 + i], speeds[k], rtol=0, atol=1e-9)
+    assert torch.allclose(path[:, k1 + s_b + 1], x, rtol=0, atol=1e-9)  # the stop
+    line = q1.unsqueeze(1) + f.brake_share.view(1, -1, 1) * (x - q1).unsqueeze(1)
+    assert torch.allclose(path[:, k1 + 1 : k1 + 1 + s_b], line, rtol=0, atol=1e-9)
+    fast = v1.abs().amax(-1)
+    slow = torch.clamp(f.thresholds.qd_stop / fast, max=1.0)
+    at_qd_stop = q1 + (1.0 - slow * slow).unsqueeze(-1) * (x - q1)
+    assert torch.allclose(path[:, -1], at_qd_stop, rtol=0, atol=1e-9)
+    assert torch.allclose(speed[:, -1], fast * slow) and bool((speed[:, k1 + s_b + 1] == 0).all())
 
 
 def test_a_joint_pushing_its_limit_is_held_alone():
@@ -298,6 +336,42 @@ def test_the_ladder_finds_what_checking_every_candidate_finds(configured):
     assert set(ladder["admissible_scale"].unique().tolist()) == set(configured.scales)
     for key in keys[1:]:
         assert bool(ladder[key].any()), key
+
+
+def test_the_capsule_check_finds_what_probing_both_motions_finds(configured):
+    # With a latency the arm may follow the command at once or that many cycles late; step 7 (d)
+    # probes both motions, in float32 and only on the (row, separation) pairs that could come that
+    # close. Against every separation at the probes of both motions in float64: a row that the
+    # reference finds below the clearance (by more than float32 rounding) is found, and none that it
+    # finds above.
+    from ur10rl.safety.filter import _Motion
+
+    f = configured
+    g = torch.Generator().manual_seed(3)
+    q = KIN.q_min + (KIN.q_max - KIN.q_min) * torch.rand(40000, 6, generator=g, dtype=torch.float64)
+    clear = f.collision.clearance(q)
+    q = q[(clear > 0.002) & (clear < 0.05)][:1500]  # close to a contact, or to the mounting surface
+    n = q.shape[0]
+    qd = 1.5 * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    prev = KIN.qd_max * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    cmd = KIN.qd_max * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    x = f._prepare(q, qd, cmd, torch.zeros(n, dtype=torch.bool), None, prev)
+    start, qd_start = f._latency(x.q, x.qd, x.prev, x.accel)
+    motion = _Motion(x.q, x.qd, start, qd_start, x.accel, f._clearance(x, None))
+    late, _ = f._path(start, qd_start, x.cmd, x.accel)
+    now, _ = f._path(x.q, x.qd, x.cmd, x.accel)
+    k1, width = len(f.follow_samples), late.shape[1]
+    alive = torch.ones(n, dtype=torch.bool)
+    got = f._capsule_contact(motion, torch.cat([late, now], 1), late, now, k1, alive)
+    at = [k1 // 2, k1, k1 + 1 + (width - k1 - 3) // 2, width - 2]
+    need = torch.clamp(motion.clear.amin(-1), max=f.margins.clearance)
+    least_late = f.collision.clearance(late[:, at]).amin(-1)
+    least = torch.minimum(least_late, f.collision.clearance(now[:, at]).amin(-1))
+    tol = 1e-5
+    assert bool(got[least < need - tol].all()) and not bool(got[least >= need + tol].any())
+    # the draw has contacts that only the motion acting at once makes, and some on the late one
+    assert bool((got & (least_late >= need + tol)).any()) and bool((got & (least_late < need - tol)).any())
+    assert 0 < int(got.sum()) < n
 
 
 def test_scripted_filter_equals_eager():

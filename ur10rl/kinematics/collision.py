@@ -151,6 +151,13 @@ def segment_distance(p0: Tensor, p1: Tensor, q0: Tensor, q1: Tensor) -> Tensor:
     return _segment_distance(a0, a1, b0, b1, a, e, _inverse(a), _inverse(e), _PARALLEL, _TINY2)
 
 
+def _take(flat: Tensor, at: Tensor, cols: Tensor, width: int) -> Tensor:
+    """``flat`` viewed as (rows, width): entries [at (A, C) rows, cols (C, K) columns] -> (A, C, K), by
+    one 1-D gather (about 4x faster than the 2-D index on the CPU)."""
+    index = (at.unsqueeze(-1) * width + cols.unsqueeze(0)).reshape(-1)
+    return flat.index_select(0, index).reshape(at.shape[0], cols.shape[0], cols.shape[1])
+
+
 def _probe(model: RobotModel, n: int = 256) -> Tensor:
     """Fixed configurations uniform within the joint limits, (n, 6) float64: for telling static pairs."""
     g = torch.Generator().manual_seed(0)
@@ -423,7 +430,7 @@ class CapsuleCollision(nn.Module):
         if n == 0:
             return out
         ends = self._end_points(q.reshape(-1, 6))  # (3, M, N K); column r K + j: row r, state j
-        flat = ends.reshape(-1, n * k)
+        flat = ends.reshape(-1)  # entry (row of the (3 M, N K) view) N K + column
         steps = torch.arange(k, device=q.device)
         n_seg, n_point = self.seg_a.shape[0], self.point_inv_e.shape[0]
         dtype = q.dtype
@@ -436,27 +443,31 @@ class CapsuleCollision(nn.Module):
         rows: list[Tensor] = []
         if bool(seg.any()):
             p, c = s[seg], col[seg]
-            at = self.seg_rows.reshape(12, -1)[:, p]  # (12, C): side and coordinate, pair
-            e = flat[at.unsqueeze(-1), c.unsqueeze(0)].reshape(4, 3, p.shape[0], k)
+            e = _take(flat, self.seg_rows.reshape(12, -1).index_select(1, p), c, n * k).reshape(
+                4, 3, p.shape[0], k
+            )
             dist = _segment_distance(
-                e[0], e[1], e[2], e[3], self.seg_a.to(dtype)[p], self.seg_e.to(dtype)[p],
-                self.seg_inv_a.to(dtype)[p], self.seg_inv_e.to(dtype)[p], self.parallel, self.tiny2,
+                e[0], e[1], e[2], e[3], self.seg_a.to(dtype).index_select(0, p),
+                self.seg_e.to(dtype).index_select(0, p), self.seg_inv_a.to(dtype).index_select(0, p),
+                self.seg_inv_e.to(dtype).index_select(0, p), self.parallel, self.tiny2,
             )  # fmt: skip
-            parts.append(dist.amin(-1) - self.radius_sum.to(dtype)[p, 0])
+            parts.append(dist.amin(-1) - self.radius_sum.to(dtype).index_select(0, p)[:, 0])
             rows.append(r[seg])
         if bool(point.any()):
             p, c = s[point] - n_seg, col[point]
-            at = self.point_rows.reshape(9, -1)[:, p]
-            e = flat[at.unsqueeze(-1), c.unsqueeze(0)].reshape(3, 3, p.shape[0], k)
-            dist = _point_distance(e[0], e[1], e[2], self.point_inv_e.to(dtype)[p], self.tiny2)
-            parts.append(dist.amin(-1) - self.radius_sum.to(dtype)[p + n_seg, 0])
+            e = _take(flat, self.point_rows.reshape(9, -1).index_select(1, p), c, n * k).reshape(
+                3, 3, p.shape[0], k
+            )
+            inv_e = self.point_inv_e.to(dtype).index_select(0, p)
+            dist = _point_distance(e[0], e[1], e[2], inv_e, self.tiny2)
+            parts.append(dist.amin(-1) - self.radius_sum.to(dtype).index_select(0, p + n_seg)[:, 0])
             rows.append(r[point])
         if bool(ground.any()):
             g, c = s[ground] - n_seg - n_point, col[ground]
-            z = ends[2]
-            first, second = self.ground_rows[0][g].unsqueeze(-1), self.ground_rows[1][g].unsqueeze(-1)
-            low = torch.minimum(z[first, c], z[second, c])
-            parts.append(low.amin(-1) - self.ground_radius.to(dtype)[g, 0])
+            z_rows = self.ground_rows.index_select(1, g) + 2 * ends.shape[1]  # (2, C): z after x and y
+            z = _take(flat, z_rows, c, n * k)
+            low = torch.minimum(z[0], z[1]).amin(-1)
+            parts.append(low - self.ground_radius.to(dtype).index_select(0, g)[:, 0])
             rows.append(r[ground])
         if len(parts) == 0:
             return out
