@@ -96,7 +96,8 @@ class ReachEnv(EnvBase):
 
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.kin, self.task = kin, task.validate()
-        # in the env's dtype (no casts per call); scripted, it filters N = 4096 rows ~20 % faster than eager
+        # in the env's dtype (no casts per call); scripted: at N = 4096, ~20 % faster than eager with
+        # uniform actions, about the same with smooth ones (AMD EPYC); ~1.5 s more for the first env
         self.safety_filter = torch.jit.script(safety_filter.to(self.device, kin.dtype))
         self.fuzzy = fuzzy.to(self.device)
         self.capsules = CapsuleCollision(kin.model).to(device=self.device, dtype=kin.dtype)
