@@ -143,8 +143,8 @@ def test_a_command_into_a_limit_is_cut_to_what_braking_allows():
 
 
 def test_the_predicted_motion_is_what_the_cycles_do():
-    # step 7's states (``_path``, built as start + alpha qd + beta (cmd - qd)) against speedJ iterated
-    # cycle by cycle: the period's samples, the stop, the braking line between, and where it is at qd_stop
+    # step 7's states (``_path``, in closed form) against speedJ iterated cycle by cycle: the period's
+    # samples, the stop, the braking line between, and where it is at qd_stop
     f = make()
     g = torch.Generator().manual_seed(5)
     n = 300

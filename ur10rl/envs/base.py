@@ -302,11 +302,11 @@ class ReachEnv(EnvBase):
         action = tensordict.get("action").to(self.q.dtype).clamp(-1.0, 1.0)
         qd_cmd = action * self.kin.qd_max
         unlatched = None if self.filter_actions else torch.zeros_like(self.steps, dtype=torch.bool)
-        given = (
-            self.q, self.qd, qd_cmd, unlatched, self.acceleration, self.qd_cmd, self.metrics, self.separation
-        )  # fmt: skip
         with torch.jit.optimized_execution(False):  # no profiling runs: without a CPU fuser they buy nothing
-            qd_safe, filt = self.safety_filter(*given)
+            qd_safe, filt = self.safety_filter(
+                self.q, self.qd, qd_cmd, unlatched, self.acceleration, self.qd_cmd, self.metrics,
+                self.separation,
+            )  # fmt: skip
         if not self.filter_actions:  # the filter only reports: the command runs as it is
             qd_safe, filt["emergency_stop"] = qd_cmd, torch.zeros_like(filt["emergency_stop"])
         sim = self._sim_step(qd_safe)
