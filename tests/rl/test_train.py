@@ -121,6 +121,32 @@ def test_updates_fit_the_critic_to_a_fixed_batch():
     assert after < 0.9 * before, (before, after)
 
 
+def test_gae_in_two_plain_critic_calls_gives_the_vmapped_advantages():
+    # the trainer's GAE calls the critic on the batch and its next states without functorch's vmap
+    # (faster on the CPU); TorchRL's default, vmapped over the two, must give the same targets
+    from torchrl.objectives.value import GAE
+
+    from ur10rl.envs import make_env
+    from ur10rl.rl.curriculum import Curriculum, CurriculumConfig
+    from ur10rl.rl.ppo import PPOConfig, PPOTrainer
+
+    torch.manual_seed(0)
+    env = make_env("kinematic", num_envs=64, seed=0)
+    trainer = PPOTrainer(env, PPOConfig(frames_per_batch=1024), Curriculum(CurriculumConfig()))
+    batch = trainer.collect()
+    cfg = trainer.cfg
+    vmapped = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=trainer.critic, average_gae=False)
+    # episode ends inside the batch (an untrained arm seldom ends one in 16 steps): truncated rows
+    # bootstrap from their next state, terminated ones do not
+    for key, step in (("truncated", 5), ("terminated", 9)):
+        batch["next", key][::2, step] = True
+        batch["next", "done"][::2, step] = True
+    with torch.no_grad():
+        ours, theirs = trainer.gae(batch.clone()), vmapped(batch.clone())
+    for key in ("advantage", "value_target", "state_value", ("next", "state_value")):
+        torch.testing.assert_close(ours[key], theirs[key], rtol=1e-6, atol=1e-6)
+
+
 def test_divergence_guard_skips_a_non_finite_update_and_restores_the_weights():
     from ur10rl.envs import make_env
     from ur10rl.rl.curriculum import Curriculum, CurriculumConfig

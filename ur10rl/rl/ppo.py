@@ -75,7 +75,12 @@ class PPOTrainer:
             self.actor, self.critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
             critic_coeff=cfg.critic_coeff, normalize_advantage=True, loss_critic_type="l2",
         )  # fmt: skip
-        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic, average_gae=False)
+        # deactivate_vmap: the critic runs on the batch and on its next states in two plain calls, not
+        # under functorch's vmap; the same advantages, ~20 % less GAE time on the CPU (docs/training.md)
+        self.gae = GAE(
+            gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic, average_gae=False,
+            deactivate_vmap=True,
+        )  # fmt: skip
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr, eps=1e-5)
         self.lr = cfg.lr
         self.frames = 0
