@@ -77,6 +77,8 @@ def test_a_full_evaluation_on_the_stand_in_writes_well_formed_json(ursim, short_
         s, episodes = doc["methods"][name], doc["episode_results"][name]
         assert s["episodes"] == 2 and sum(s["outcomes"].values()) == 2 and s["outcomes"]["aborted"] == 0
         assert [e["episode"] for e in episodes] == [0, 1]
+        # every episode books its longest policy step and the steps longer than dt (warmed up first)
+        assert all(isinstance(e["late_steps"], int) and e["max_step_s"] > 0.0 for e in episodes)
         assert all(e["outcome"] in s["outcomes"] and s["outcomes"][e["outcome"]] >= 1 for e in episodes)
         data = np.load(out / f"trajectories_{name}.npz")
         assert data["tcp"].shape == (data["q"].shape[0], 3) and set(np.unique(data["episode"])) == {0, 1}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import torch
@@ -291,3 +293,88 @@ def test_unreachable_allow_skips_the_check_and_a_bad_choice_is_named(other_cell_
     assert result.outcome == Outcome.TIMEOUT
     with pytest.raises(ValueError, match="unreachable must be one of"):
         run_episode(FakeRobot(), DLSPolicy(), _target(FakeRobot()), dt=0.05, unreachable="maybe")
+
+
+class _Recording:
+    """A resettable policy (DLS) that records, per call and per reset, how many commands the robot had
+    been sent by then; ``slow`` (call index -> s) sleeps in those calls."""
+
+    def __init__(self, robot, slow: dict[int, float] | None = None) -> None:
+        self.robot, self.inner, self.slow = robot, DLSPolicy(), slow or {}
+        self.events: list[tuple[str, int]] = []
+
+    def reset(self) -> None:
+        self.events.append(("reset", len(self.robot.sent)))
+
+    def __call__(self, q, qd, target):
+        calls = sum(1 for kind, _ in self.events if kind == "call")
+        self.events.append(("call", len(self.robot.sent)))
+        if calls in self.slow:
+            time.sleep(self.slow[calls])
+        return self.inner(q, qd, target)
+
+
+def test_a_resettable_policy_is_warmed_up_at_rest_then_reset_before_the_first_command():
+    # a TorchScript policy compiles on its first calls (~1 s each for policy.pt); the controller keeps
+    # the last speedJ meanwhile, so those calls must come before any command, and leave no state
+    from ur10rl.robot.episode import WARM_UP_CALLS
+
+    robot = FakeRobot()
+    policy = _Recording(robot)
+    result = run_episode(robot, policy, _target(robot), dt=0.05)
+    assert result.outcome == Outcome.SUCCESS
+    calls = [sent for kind, sent in policy.events if kind == "call"]
+    first_reset_after = next(i for i, (kind, _) in enumerate(policy.events) if kind == "reset" and i > 0)
+    warm = policy.events[1:first_reset_after]  # after run_episode's own reset at the start
+    assert warm == [("call", 0)] * WARM_UP_CALLS  # nothing sent yet
+    assert policy.events[first_reset_after] == ("reset", 0)
+    assert len(calls) == WARM_UP_CALLS + len(result.steps) - 1  # then one call per step (none at the goal)
+
+
+def test_a_plain_callable_is_called_only_at_its_steps():
+    robot = FakeRobot()
+    calls = []
+    inner = DLSPolicy()
+
+    def policy(q, qd, target):
+        calls.append(len(robot.sent))
+        return inner(q, qd, target)
+
+    result = run_episode(robot, policy, _target(robot), dt=0.05)
+    assert result.outcome == Outcome.SUCCESS
+    assert len(calls) == len(result.steps) - 1 and calls[0] == 0  # its hidden state is left alone
+
+
+def test_a_policy_step_longer_than_the_period_is_counted_and_logged(caplog):
+    from ur10rl.robot.episode import WARM_UP_CALLS
+
+    robot = FakeRobot()
+    policy = _Recording(robot, slow={WARM_UP_CALLS + 2: 0.08})  # the third step: 80 ms > dt = 50 ms
+    with caplog.at_level("WARNING", logger="ur10rl.robot.episode"):
+        result = run_episode(robot, policy, _target(robot), dt=0.05)
+    assert result.late_steps >= 1 and result.max_step_s >= 0.08
+    assert result.to_dict()["late_steps"] == result.late_steps
+    assert any("longer than the 50 ms period" in r.message for r in caplog.records)
+
+
+def test_warm_up_runs_the_step_with_its_flags_at_rest_then_resets():
+    from ur10rl.robot import warm_up
+    from ur10rl.robot.episode import WARM_UP_CALLS
+
+    class Exported:  # policy.pt's interface: forward_with_info and reset
+        def __init__(self) -> None:
+            self.log: list = []
+
+        def forward_with_info(self, q, qd, target):
+            self.log.append((q.dtype, tuple(q.shape), float(qd.abs().max()), tuple(target.shape)))
+            return {"qd_cmd": torch.zeros(1, 6)}
+
+        def __call__(self, q, qd, target):
+            raise AssertionError("the step with its flags is the one that runs on the arm")
+
+        def reset(self) -> None:
+            self.log.append("reset")
+
+    p = Exported()
+    warm_up(p, [0.1, -1.2, 1.0, -1.4, -1.6, 0.0], [0.3, 0.2, 0.8])
+    assert p.log == [(torch.float32, (1, 6), 0.0, (1, 3))] * WARM_UP_CALLS + ["reset"]

@@ -188,6 +188,8 @@ class RobotRunner:
     def _episode(self, controller: Controller, start: Tensor, target: Tensor, name: str, index: int):
         """One episode: the move to ``start`` (outside the monitor), then ``run_episode``; the result and
         the controller's commands."""
+        from ur10rl.robot.episode import warm_up
+
         commands: list[StepCommand] = []
         goal = target.double().tolist()
 
@@ -196,8 +198,8 @@ class RobotRunner:
             return commands[-1]
 
         self.robot.set_speed_scale(1.0)
-        if hasattr(controller, "reset"):
-            controller.reset()  # a new episode: the policy's latch and previous command
+        if hasattr(controller, "reset"):  # warm_up ends with reset(): a new episode's latch and command
+            warm_up(controller, start.double().tolist(), goal)  # compiled before the arm moves
         failed = self._move_to_start(start, goal)
         if failed is not None:
             return failed, commands
@@ -342,6 +344,8 @@ class RobotRunner:
             "final_tcp": result.final_tcp,
             "final_distance_m": result.final_distance,
             "monitor_events": len(result.monitor_events),
+            "max_step_s": result.max_step_s,  # the longest policy step, and the steps longer than dt
+            "late_steps": result.late_steps,
         }
         return Rollout(
             q=rows(q, 6),

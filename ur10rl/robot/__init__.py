@@ -39,6 +39,7 @@ _EXPORTS = {
     "StepRecord": "episode",
     "move_to_start": "episode",
     "run_episode": "episode",
+    "warm_up": "episode",
     "SafetyMonitor": "monitor",
     "validate_state": "monitor",
     "PyBulletRobot": "pybullet_backend",

@@ -28,6 +28,11 @@ a protective stop), ``ABORTED`` (link lost or stale, control program gone, Ctrl-
 stopped on every exit path. Ctrl-C raises ``EpisodeInterrupted`` (a KeyboardInterrupt carrying the
 partial result) after the stop.
 
+Before the first command the policy (where it can be reset) and the filter run ``WARM_UP_CALLS``
+times at rest (``warm_up``): a TorchScript module compiles on its first calls, and while a call runs
+the controller keeps the last speedJ. Every policy step is timed; one longer than ``dt`` (the arm ran
+the previous command past its verified period) is logged and counted (``EpisodeResult.late_steps``).
+
 ``run_episode`` gathers its numbers in ``EpisodeSettings`` and runs ``_Episode``; ``move_to_start`` is
 the move to an episode's start configuration (moveJ) that it and the ursim evaluation share.
 """
@@ -58,6 +63,7 @@ __all__ = [
     "StepRecord",
     "move_to_start",
     "run_episode",
+    "warm_up",
 ]
 
 log = logging.getLogger("ur10rl.robot.episode")
@@ -66,6 +72,12 @@ Policy = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], Any]
 PROTECTIVE_STOP_REASON = "the controller is in a protective stop"  # the reason when the controller stopped
 NOT_AT_START = "could not move to the start configuration"  # how a failed move to the start begins
 UNREACHABLE_CHOICES = ("refuse", "nearest", "allow")
+# Calls of the policy (and of a separate filter) on the measured start, at rest, before the first
+# command: a TorchScript module compiles on its first calls (policy.pt at B = 1 took 0.99 s and 1.02 s
+# for its first two with the profiling executor, then ~3 ms), and while a call runs nothing is sent,
+# so the controller keeps the last speedJ. Unwarmed, the arm ran the first command for ~1.2 s instead
+# of one period: at 10 rad/s^2 that drove it 6 cm into the mounting surface (the ursim stand-in).
+WARM_UP_CALLS = 3
 
 
 @dataclass
@@ -148,6 +160,10 @@ class EpisodeResult:
     ended_at: float | None = None  # time.monotonic() when the outcome was decided
     # the target asked for, where unreachable="nearest" replaced it by the nearest reachable point
     requested_target: list[float] | None = None
+    # wall-clock s of the longest policy step (policy and filter), and the steps longer than dt: the
+    # arm ran the previous command past the period the filter verified it for (speedJ keeps moving)
+    max_step_s: float = 0.0
+    late_steps: int = 0
 
     @property
     def success(self) -> bool:
@@ -372,10 +388,30 @@ class _Episode:
             if failed is not None:
                 self._end(*failed)
                 return
-        self.t0 = time.monotonic()
         with torch.no_grad():
+            self._warm_up()
+            self.t0 = time.monotonic()
             while not self._cycle():
                 pass
+
+    def _warm_up(self) -> None:
+        """``warm_up`` before the first command: the policy where it can be reset (or is a TorchScript
+        module; a plain callable's hidden state is left alone), and the separate filter, then both reset."""
+        policy = self.policy
+        whole = hasattr(policy, "reset") or isinstance(policy, torch.jit.ScriptModule)
+        if not whole and self.filt is None:
+            return
+        s = self.robot.state()
+        if s.link_error is not None or validate_state(s, self.q_min, self.q_max) is not None:
+            return  # the first cycle stops on it
+        if whole:
+            warm_up(policy, s.q, self.goal)
+        if self.filt is not None:
+            at = torch.from_numpy(np.asarray(s.q, dtype=np.float64)).reshape(1, 6)
+            zero, accel = torch.zeros_like(at), torch.tensor([self.accel], dtype=torch.float64)
+            for _ in range(WARM_UP_CALLS):
+                self.filt(at, zero, zero, None, accel, zero)
+            self.filt.reset()
 
     def _check_target(self) -> str | None:
         """Before any motion: the refusal line for a target the start's cell does not reach, or None
@@ -461,7 +497,9 @@ class _Episode:
         raw, self.command, stop = np.zeros(6), np.zeros(6), None
         cycle = self.judge.take()
         if not reached and not late and executed_stop is None:
+            started = time.monotonic()
             raw, self.command, stop = self._decide(s.q, s.qd, held)
+            self._timed(time.monotonic() - started)
             if stop is not None:
                 self._end(Outcome.EMERGENCY_STOP, stop, halt=True)
         self.result.steps.append(self._record(s, distance, raw, m, Response(int(r.response)).name, cycle))
@@ -476,6 +514,18 @@ class _Episode:
             )
             return True
         return False
+
+    def _timed(self, took: float) -> None:
+        """Book a policy step's wall-clock duration (s); one longer than dt is late (logged)."""
+        result = self.result
+        result.max_step_s = max(result.max_step_s, took)
+        if took > self.cfg.dt:
+            result.late_steps += 1
+            log.warning(
+                "policy step %d took %.0f ms, longer than the %.0f ms period: the arm kept the previous "
+                "command past the period its filter verified (ur_rtde's setWatchdog stops a controller "
+                "whose client stalls)", len(result.steps), 1e3 * took, 1e3 * self.cfg.dt,
+            )  # fmt: skip
 
     def _record(
         self,
@@ -590,6 +640,23 @@ class _Episode:
             result.final_distance = float(np.linalg.norm(s.tcp_pose[:3] - self.goal))
             if validate_state(s, self.q_min, self.q_max) is None:
                 result.final_q, result.final_qd = s.q.tolist(), s.qd.tolist()
+
+
+def warm_up(policy: Policy, q: Sequence[float], target: Sequence[float], calls: int = WARM_UP_CALLS) -> None:
+    """Call ``policy`` ``calls`` times on (q, zero velocity, target) (its ``forward_with_info`` where it
+    has one), outputs discarded and nothing sent, then ``reset()`` it where it can be: a TorchScript
+    policy compiles on its first calls (``WARM_UP_CALLS``), which must not happen while the arm moves."""
+    args = (
+        torch.as_tensor(np.asarray(q, dtype=np.float64), dtype=torch.float32).reshape(1, 6),
+        torch.zeros(1, 6),
+        torch.as_tensor(np.asarray(target, dtype=np.float64), dtype=torch.float32).reshape(1, 3),
+    )
+    call = getattr(policy, "forward_with_info", policy)
+    with torch.no_grad():
+        for _ in range(calls):
+            call(*args)
+    if hasattr(policy, "reset"):
+        policy.reset()
 
 
 def run_episode(
