@@ -407,10 +407,9 @@ class _Episode:
         if whole:
             warm_up(policy, s.q, self.goal)
         if self.filt is not None:
-            at = torch.from_numpy(np.asarray(s.q, dtype=np.float64)).reshape(1, 6)
-            zero, accel = torch.zeros_like(at), torch.tensor([self.accel], dtype=torch.float64)
+            zero = np.zeros(6)
             for _ in range(WARM_UP_CALLS):
-                self.filt(at, zero, zero, None, accel, zero)
+                self._filter(s.q, zero, zero, zero)
             self.filt.reset()
 
     def _check_target(self) -> str | None:
@@ -591,12 +590,18 @@ class _Episode:
                 return recorded, zero, f"{name} command is non-finite or malformed: {v.tolist()}"
         if self.filt is None:
             return raw, command, None
-        t = lambda x: torch.from_numpy(np.asarray(x, dtype=np.float64)).reshape(1, 6)  # noqa: E731
-        accel = torch.tensor([self.accel], dtype=torch.float64)
-        safe, info = self.filt(t(q), t(qd), t(command), None, accel, t(previous))
+        safe, info = self._filter(q, qd, command, previous)
         if bool(info["emergency_stop"].reshape(-1)[0]):
             return raw, zero, "safety filter: Algorithm 5 emergency stop on the measured state"
         return raw, safe.reshape(6).numpy(), None
+
+    def _filter(
+        self, q: np.ndarray, qd: np.ndarray, command: np.ndarray, previous: np.ndarray
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The separate filter on one row (6,) each, float64, told the acceleration sent."""
+        t = lambda x: torch.from_numpy(np.asarray(x, dtype=np.float64)).reshape(1, 6)  # noqa: E731
+        accel = torch.tensor([self.accel], dtype=torch.float64)
+        return self.filt(t(q), t(qd), t(command), None, accel, t(previous))
 
     def _send(self, s: RobotState) -> None:
         """The held command for this cycle: speedJ, or servoJ to its integral."""
