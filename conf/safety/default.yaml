@@ -56,6 +56,10 @@ filter:
     collision: true       # check (d) with the capsule model of conf/robot geometry
     brake_samples: 3      # states sampled on the braking line (besides the stop); the period: 3 cycles
     scales: [1.0, 0.5, 0.25, 0.0]
+    # Ours: where every scale fails on the capsule clearance, the command less its part that closes
+    # the gaps nearest to contact (the same check decides), instead of braking the whole arm: a policy
+    # that pushes one joint into a contact keeps moving the others (docs/safety.md §6).
+    slide: true
 fuzzy:
   rules: conf/safety/fuzzy45.yaml   # relative to the project root
   temperature: 0.05                 # soft-mode tau (membership units): shaping signal for the env

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ur10rl.kinematics import load_kinematics
+from ur10rl.kinematics.collision import CapsuleCollision
 from ur10rl.motion import braking_distance, speedj_cycle, speedj_period
 from ur10rl.safety import EmergencyThresholds, Response, SafetyFilter, emergency_response, load_safety_config
 
@@ -21,6 +22,7 @@ KIN = load_kinematics("ur10", dtype=torch.float64)
 TH = EmergencyThresholds.from_config(load_safety_config().emergency)
 READY = torch.tensor(KIN.model.poses["ready"], dtype=torch.float64)
 HOME = torch.tensor(KIN.model.poses["home"], dtype=torch.float64)  # doubly singular
+CAPSULES = CapsuleCollision(KIN.model).double()
 
 
 def make(**changes) -> SafetyFilter:
@@ -325,17 +327,73 @@ def test_the_ladder_finds_what_checking_every_candidate_finds(configured):
     q = KIN.q_min + (KIN.q_max - KIN.q_min) * torch.rand(n, 6, generator=g, dtype=torch.float64)
     qd = 1.5 * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
     cmd = KIN.qd_max * (2.0 * torch.rand(n, 6, generator=g, dtype=torch.float64) - 1.0)
+    # and arms at rest at the capsule clearance, commanded into the contact: the slide's rows
+    q_c, cmd_c = into_contact(160, g)
+    q, qd, cmd = torch.cat([q, q_c]), torch.cat([qd, torch.zeros_like(q_c)]), torch.cat([cmd, cmd_c])
+    n = q.shape[0]
     free = torch.zeros(n, dtype=torch.bool)
-    _, ladder = configured(q, qd, cmd, free)
+    out, ladder = configured(q, qd, cmd, free)
     parts = [configured(q[i : i + k], qd[i : i + k], cmd[i : i + k], free[i : i + k]) for i in range(0, n, k)]
     keys = ("admissible_scale", "position_limited", "singularity_limited", "cell_limited")
-    keys += ("collision_limited",)
+    keys += ("collision_limited", "slid", "braking")
     for key in keys:
         assert torch.equal(ladder[key], torch.cat([info[key] for _, info in parts])), key
-    # the draw reaches every rung and every reason, so the comparison means something
+    assert torch.allclose(out, torch.cat([o for o, _ in parts]), rtol=0.0, atol=1e-12)
+    # the draw reaches every rung and every reason, and the slide, so the comparison means something
     assert set(ladder["admissible_scale"].unique().tolist()) == set(configured.scales)
     for key in keys[1:]:
         assert bool(ladder[key].any()), key
+
+
+def into_contact(n: int, g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """(q, cmd) (n, 6): configurations within 0.1-2 mm above the capsule clearance (mu >= mu_critical,
+    kappa < kappa_critical), and commands half random, plus 1.5 rad/s against the gradient of the
+    clearance (into the contact)."""
+    clearance = load_safety_config().filter.braking.clearance
+    q = KIN.q_min + (KIN.q_max - KIN.q_min) * torch.rand(600 * n, 6, generator=g, dtype=torch.float64)
+    gap = CAPSULES.clearance(q)
+    m = KIN.metrics(q)  # and outside Algorithm 5's stop region and critical band, where it stops
+    ok = (m.manipulability >= TH.mu_critical) & (m.condition_number < TH.kappa_critical)
+    q = q[ok & (gap > clearance + 1e-4) & (gap < clearance + 2e-3)][:n]
+    assert q.shape[0] == n
+    x = q.clone().requires_grad_(True)
+    (grad,) = torch.autograd.grad(CAPSULES.clearance(x).sum(), x)
+    into = -grad / grad.norm(dim=-1, keepdim=True)
+    rand = KIN.qd_max * (2.0 * torch.rand(q.shape, generator=g, dtype=torch.float64) - 1.0)
+    return q, 0.5 * rand + 1.5 * into
+
+
+def test_a_command_into_a_contact_slides_along_it_instead_of_braking():
+    # An arm at the capsule clearance, commanded partly into the contact: every scale of the command
+    # fails on (d). Without the slide the whole arm brakes; with it, the command less its part toward
+    # the nearest contacts passes where it can. What it sends keeps the followed and braked motion at
+    # the clearance (the property tests check the same on random and adversarial commands).
+    clearance = load_safety_config().filter.braking.clearance
+    q, cmd = into_contact(400, torch.Generator().manual_seed(11))
+    capsules = CAPSULES
+    rest = torch.zeros_like(q)
+    braked, off = make(**{"braking.slide": False})(q, rest, cmd)
+    slid_out, on = make()(q, rest, cmd)
+    stuck = off["braking"] & off["collision_limited"]
+    assert int(stuck.sum()) >= 50  # the draw makes the case it is about
+    assert not bool(off["slid"].any()) and bool((braked[stuck] == 0).all())
+    assert torch.equal(slid_out[~stuck], braked[~stuck])  # the slide only replaces braking
+    moved = on["slid"] & stuck
+    assert int(moved.sum()) >= 0.5 * int(stuck.sum())
+    assert bool((slid_out[moved].abs().amax(-1) > 0.05).all())
+    assert not bool(on["braking"][moved].any())
+    # followed for the period at 4 rad/s^2 without latency, then braked: the clearance holds
+    f = make()
+    bound = torch.minimum(torch.full_like(q, 4.0), KIN.qdd_max)
+    lat = torch.zeros(q.shape[0], dtype=torch.long)
+    q_k, qd_k = speedj_period(q, rest, slid_out, rest, bound, lat, f.cycle_s, f.cycles)
+    seen = [q_k.reshape(-1, 6)]
+    qk, qdk = q_k[:, -1], qd_k[:, -1]
+    for _ in range(40):  # 40 cycles of braking (speedJ 0): at rest from <= 3.1 rad/s at 4 rad/s^2
+        qk, qdk = speedj_cycle(qk, qdk, torch.zeros_like(qk), bound, f.cycle_s)
+        seen.append(qk)
+    worst = torch.stack([capsules.clearance(s).reshape(q.shape[0], -1).amin(-1) for s in seen], -1).amin(-1)
+    assert bool((worst[moved] >= clearance - 2e-6).all()), float(worst[moved].min())
 
 
 def test_the_capsule_check_finds_what_probing_both_motions_finds(configured):

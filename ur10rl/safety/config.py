@@ -97,6 +97,7 @@ class BrakingConfig:
     collision: bool
     brake_samples: int
     scales: list[float]
+    slide: bool
 
     def validate(self) -> BrakingConfig:
         bad = []

@@ -34,7 +34,9 @@ for one policy period ``dt``, in named steps:
    A sample that starts worse than a margin need only not get worse (an arm near a limit may leave
    it; a separation, by no more than 2e-6 m). The command steps 3-6 made is checked with every
    reason; failing that, the largest of the ``scales`` x command that passes (a rung asks only
-   whether it passes); failing all, 0: braking, the motion the previous period's check verified.
+   whether it passes); failing all, where the command failed on (d), the slide (``slide``, ours):
+   the command less its part that closes the capsule gaps nearest to contact (``_slide``), if it
+   passes the same check; else 0: braking, the motion the previous period's check verified.
 
 A final clamp to ``qd_max`` (``_output``) removes rounding. The output is never NaN and never exceeds
 ``qd_max``. Only step 2 stops; steps 3 to 7 shape the command (a predicted violation is avoided, not
@@ -71,6 +73,15 @@ __all__ = ["BrakingMargins", "SafetyFilter"]
 # m: float32 capsule distances (the probe's, twice as fast) are good to ~1e-6 m at the UR10's scale;
 # a separation that starts below the clearance and does not change is not taken for one that shrinks
 _FLOAT32_SLACK = 2.0e-6
+# The slide (step 7's last candidate, ours): the smallest separations it keeps from closing, the gap
+# (m) above the clearance it keeps them to (a separation within it is pushed back out, so that the
+# curvature of a tangent motion does not take it under the clearance), the rate (1/s) at which a
+# larger gap may shrink, and the forward-difference steps (rad) of ds/dq per dtype.
+_SLIDE_PAIRS = 3
+_SLIDE_GAP_M = 0.005
+_SLIDE_RATE = 2.0
+_SLIDE_STEP_F64 = 1e-6
+_SLIDE_STEP_F32 = 1e-3
 
 
 class BrakingMargins(NamedTuple):
@@ -170,6 +181,8 @@ class SafetyFilter(nn.Module):
         scales: step 7's candidate scales, descending, the last 0.
         brake_samples: states sampled on the braking line.
         collision: a ``CapsuleCollision`` of the arm for step 7 (d), or None to skip (d).
+        slide: step 7's last candidate where the command fails on (d): the command with its part
+            toward the nearest capsule contacts removed, instead of braking the whole arm.
     """
 
     thresholds: EmergencyThresholds
@@ -185,6 +198,11 @@ class SafetyFilter(nn.Module):
     speed_governor: bool
     use_class_scale: bool
     use_braking: bool
+    use_slide: bool
+    slide_pairs: int
+    slide_gap: float
+    slide_rate: float
+    slide_steps: tuple[float, float]
     scales: list[float]
     follow_samples: list[int]
     small_batch: int
@@ -209,6 +227,7 @@ class SafetyFilter(nn.Module):
         scales: tuple[float, ...] = (1.0, 0.5, 0.25, 0.0),
         brake_samples: int = 6,
         collision: nn.Module | None = None,
+        slide: bool = False,
     ) -> None:
         super().__init__()
         if not dt > 0.0 or not barrier_rate > 0.0 or not acceleration > 0.0:
@@ -238,6 +257,9 @@ class SafetyFilter(nn.Module):
         self.use_braking = braking is not None
         self.margins = braking if braking is not None else BrakingMargins(0.0, 1.0, 1.0, 1.0, 0.0)
         self.scales = [float(s) for s in scales]
+        self.use_slide = bool(slide) and self.use_braking and collision is not None
+        self.slide_pairs, self.slide_gap, self.slide_rate = _SLIDE_PAIRS, _SLIDE_GAP_M, _SLIDE_RATE
+        self.slide_steps = (_SLIDE_STEP_F64, _SLIDE_STEP_F32)
         self.small_batch = 16  # up to this many rows, every candidate is checked at once
         self.float32_slack = _FLOAT32_SLACK
         k = self.cycles  # the period's cycles sampled: a third, two thirds, the end
@@ -303,6 +325,7 @@ class SafetyFilter(nn.Module):
             scales=tuple(b.scales),
             brake_samples=b.brake_samples,
             collision=_capsules(kin) if b.enabled and b.collision else None,
+            slide=b.slide,
         )
 
     @classmethod
@@ -543,9 +566,10 @@ class SafetyFilter(nn.Module):
             return collision
         return near & (self.collision.clearance(probe).amin(-1) < need_clear)
 
-    def _ladder(self, motion: _Motion, cmd: Tensor, first: _Checked) -> Tensor:
-        """Step 7's scale (N,): 1 where ``cmd`` passed, else the largest of ``scales`` that passes, else 0;
-        each smaller candidate checked on the rows still without one."""
+    def _ladder(self, motion: _Motion, cmd: Tensor, first: _Checked) -> tuple[Tensor, Tensor, Tensor]:
+        """Step 7's (command (N, 6), scale (N,), slid (N,) bool): scale 1 where ``cmd`` passed, else the
+        largest of ``scales`` that passes, each smaller candidate checked on the rows still without
+        one; else, where ``cmd`` failed on (d) and the slide passes, the slide (scale 0, slid); else 0."""
         scale = torch.where(first.ok, torch.ones_like(cmd[:, 0]), torch.zeros_like(cmd[:, 0]))
         ok = first.ok
         for s in self.scales[1:-1]:
@@ -556,19 +580,69 @@ class SafetyFilter(nn.Module):
             chosen = torch.where(v.ok, torch.full_like(scale[idx], s), torch.zeros_like(scale[idx]))
             scale = scale.index_copy(0, idx, chosen)
             ok = ok.index_copy(0, idx, v.ok)
-        return scale
+        out = cmd * scale.unsqueeze(-1)
+        slid = torch.zeros_like(ok)
+        if self.use_slide:
+            idx = (~ok & first.collision).nonzero().squeeze(-1)
+            if idx.numel() > 0:
+                rows = _motion_rows(motion, idx)
+                moved = self._slide(rows, cmd[idx])
+                passed = self._check(rows, moved, False).ok
+                out = out.index_copy(0, idx, torch.where(passed.unsqueeze(-1), moved, out[idx]))
+                slid = slid.index_copy(0, idx, passed)
+        return out, scale, slid
 
-    def _every_candidate(self, motion: _Motion, cmd: Tensor) -> tuple[Tensor, _Checked]:
+    def _every_candidate(self, motion: _Motion, cmd: Tensor) -> tuple[Tensor, Tensor, Tensor, _Checked]:
         """``_ladder`` without a data-dependent branch, for torch.export and ONNX: every candidate of
-        every row in one check. Returns (scale (N,), the verdict on ``cmd`` itself)."""
+        every row (the slide too) in one check. Returns ``_ladder``'s three and the verdict on ``cmd``."""
         c, n = len(self.scales) - 1, cmd.shape[0]
-        cmds = torch.cat([cmd * s for s in self.scales[:-1]], 0)
-        v = self._check(_motion_repeat(motion, c), cmds)
-        ok = v.ok.reshape(c, n)
+        cands = [cmd * s for s in self.scales[:-1]]
+        if self.use_slide:
+            cands.append(self._slide(motion, cmd))
+        v = self._check(_motion_repeat(motion, len(cands)), torch.cat(cands, 0))
+        ok = v.ok.reshape(len(cands), n)
         scale = torch.zeros_like(cmd[:, 0])
         for i in range(c - 1, -1, -1):
             scale = torch.where(ok[i], torch.full_like(scale, self.scales[i]), scale)
-        return scale, _Checked(v.ok[:n], v.limit[:n], v.singular[:n], v.cell[:n], v.collision[:n])
+        out = cmd * scale.unsqueeze(-1)
+        first = _Checked(v.ok[:n], v.limit[:n], v.singular[:n], v.cell[:n], v.collision[:n])
+        slid = torch.zeros_like(first.ok)
+        if self.use_slide:
+            slid = ok[c] & ~ok[:c].any(0) & first.collision
+            out = torch.where(slid.unsqueeze(-1), cands[c], out)
+        return out, scale, slid, first
+
+    def _slide(self, motion: _Motion, cmd: Tensor) -> Tensor:
+        """Step 7's slide candidate (ours), (N, 6) rad/s: ``cmd`` less its part that closes the capsule
+        gaps nearest to contact. For each of the ``_SLIDE_PAIRS`` smallest separations s (m) of q, with
+        its gradient g = ds/dq (forward differences), g . qd >= -rate (s - (clearance + gap)) by the
+        least change along g (two passes over them, as the barrier does for mu), then scaled as a whole
+        into qd_max. Only a candidate: step 7 checks it like any other."""
+        collision = self.collision
+        if collision is None:
+            return cmd
+        q = motion.q
+        n = q.shape[0]
+        h = self.slide_steps[0] if q.dtype == torch.float64 else self.slide_steps[1]
+        steps = torch.eye(6, dtype=q.dtype, device=q.device) * h
+        states = torch.cat([q.unsqueeze(1), q.unsqueeze(1) + steps.unsqueeze(0)], 1).reshape(-1, 6)
+        sep = collision.separations(states).to(q.dtype).reshape(n, 7, -1)
+        k = min(self.slide_pairs, sep.shape[-1])
+        s, which = torch.topk(sep[:, 0], k, dim=-1, largest=False)
+        grad = (sep[:, 1:].gather(2, which.unsqueeze(1).expand(n, 6, k)) - s.unsqueeze(1)) / h  # (N, 6, k)
+        v = cmd
+        target = self.margins.clearance + self.slide_gap
+        for _ in range(2):
+            for i in range(k):
+                g = grad[:, :, i]
+                gg = (g * g).sum(-1)
+                bound = -self.slide_rate * (s[:, i] - target)
+                rate = (g * v).sum(-1)
+                need = (rate < bound) & (gg > 1e-12)
+                step = torch.where(need, (bound - rate) / torch.clamp(gg, min=1e-12), torch.zeros_like(rate))
+                v = v + step.unsqueeze(-1) * g
+        ratio = (v.abs() / self.qd_max.to(v.dtype)).amax(-1)
+        return v / torch.clamp(ratio, min=1.0).unsqueeze(-1)
 
     # ----------------------------------------------------------------------------------- forward
     def forward(
@@ -601,8 +675,9 @@ class SafetyFilter(nn.Module):
             (latched after this step), ``nonfinite``, ``current_response`` (Algorithm 5 on the measured
             state, int64), ``velocity_limited``, ``barrier_active``, ``response`` (Algorithm 5 on the
             predicted end of the period, int64), ``response_scale``, ``rate_hz``, ``manipulability`` and
-            ``condition_number`` (there), ``admissible_scale`` (step 7's), ``braking`` (no candidate
-            passed: the arm brakes), and why the command was cut: ``position_limited``,
+            ``condition_number`` (there), ``admissible_scale`` (step 7's; 0 where slid), ``braking``
+            (no candidate passed: the arm brakes), ``slid`` (the slide was sent), and why the command
+            was cut: ``position_limited``,
             ``singularity_limited``, ``cell_limited``, ``collision_limited``; with a ``class_scale``
             also ``fuzzy_class`` (int64), ``fuzzy_score`` and ``class_scale``.
         """
@@ -618,10 +693,10 @@ class SafetyFilter(nn.Module):
         qd_a, response = self._algorithm5(box.qd, mu_next, kappa_next)
         alg5 = emergency_response(mu_next, kappa_next, qd_a, self.thresholds)
         qd_a, fuzzy_info = self._fuzzy_class(qd_a, mu_next, kappa_next)
-        scale, verdict = self._braking(motion, qd_a, traced)
+        qd_b, scale, slid, verdict = self._braking(motion, qd_a, traced)
         stop = x.latched | (now == Response.EMERGENCY_STOP.value) | ~x.finite
-        out = self._output(qd_a * scale.unsqueeze(-1), stop, latched is None)
-        info = self._info(x, now, box, response, alg5, (mu_next, kappa_next), scale, verdict, stop)
+        out = self._output(qd_b, stop, latched is None)
+        info = self._info(x, now, box, response, alg5, (mu_next, kappa_next), scale, slid, verdict, stop)
         for key, value in fuzzy_info.items():
             info[key] = value
         for key in list(info.keys()):
@@ -640,6 +715,7 @@ class SafetyFilter(nn.Module):
         alg5: EmergencyResult,
         predicted: tuple[Tensor, Tensor],
         scale: Tensor,
+        slid: Tensor,
         verdict: _Checked,
         stop: Tensor,
     ) -> dict[str, Tensor]:
@@ -657,7 +733,8 @@ class SafetyFilter(nn.Module):
             "manipulability": predicted[0],
             "condition_number": predicted[1],
             "admissible_scale": scale,
-            "braking": scale <= 0.0,
+            "braking": (scale <= 0.0) & ~slid,
+            "slid": slid,
             "position_limited": box.held | (cut & verdict.limit),
             "singularity_limited": cut & verdict.singular,
             "cell_limited": cut & verdict.cell,
@@ -726,16 +803,17 @@ class SafetyFilter(nn.Module):
         info = {"fuzzy_class": fz.label, "fuzzy_score": fz.score.to(cmd.dtype), "class_scale": class_scale}
         return cmd * class_scale.unsqueeze(-1), info
 
-    def _braking(self, motion: _Motion, cmd: Tensor, traced: bool) -> tuple[Tensor, _Checked]:
-        """Step 7: the largest admissible scale (N,) of ``cmd`` (1 without step 7) and the verdict on
-        ``cmd`` itself."""
+    def _braking(self, motion: _Motion, cmd: Tensor, traced: bool) -> tuple[Tensor, Tensor, Tensor, _Checked]:
+        """Step 7: the admissible command (N, 6), its scale of ``cmd`` (N,) (1 without step 7; 0 where
+        slid), whether it is the slide (N,) bool, and the verdict on ``cmd`` itself."""
         if not self.use_braking:
             no = torch.zeros_like(cmd[:, 0], dtype=torch.bool)
-            return torch.ones_like(cmd[:, 0]), _Checked(~no, no, no, no, no)
+            return cmd, torch.ones_like(cmd[:, 0]), no, _Checked(~no, no, no, no, no)
         if traced:
             return self._every_candidate(motion, cmd)
         verdict = self._check(motion, cmd)
-        return self._ladder(motion, cmd, verdict), verdict
+        out, scale, slid = self._ladder(motion, cmd, verdict)
+        return out, scale, slid, verdict
 
     def _output(self, cmd: Tensor, stop: Tensor, keep_latch: bool) -> Tensor:
         """The final clamp: within the speed limits, zeros where stopped; the module's latch takes ``stop``
