@@ -285,7 +285,9 @@ def test_training_runs_on_the_pybullet_env(tmp_path):
 
 def test_a_short_run_learns_against_the_untrained_policy():
     """A few PPO iterations on nearby targets: on the same fixed episodes, the deterministic policy
-    brings the TCP closer to the target in 1 s than the untrained one (which barely moves)."""
+    brings the TCP closer to the target in 1 s than the untrained one (which barely moves). 16
+    iterations: at 12 this seed sits at the onset of learning (9 mm with the filter's slide, 17 mm
+    without it); at 16 it gained 28-45 mm with seeds 0, 1, 2 (2026-12-24)."""
     from tensordict.nn import InteractionType, set_interaction_type
 
     from ur10rl.envs import make_env
@@ -308,7 +310,7 @@ def test_a_short_run_learns_against_the_untrained_policy():
     cfg = PPOConfig(frames_per_batch=8192)
     trainer = PPOTrainer(env, cfg, Curriculum(CurriculumConfig(stages=[Stage(0.2, 1.0)])))
     untrained = progress(trainer.actor)
-    for _ in range(12):
+    for _ in range(16):
         trainer.iteration_step()
     trained = progress(trainer.actor)
     env.close()
