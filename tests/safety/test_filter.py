@@ -370,10 +370,10 @@ def test_a_command_into_a_contact_slides_along_it_instead_of_braking():
     # the clearance (the property tests check the same on random and adversarial commands).
     clearance = load_safety_config().filter.braking.clearance
     q, cmd = into_contact(400, torch.Generator().manual_seed(11))
-    capsules = CAPSULES
     rest = torch.zeros_like(q)
+    f = make()
     braked, off = make(**{"braking.slide": False})(q, rest, cmd)
-    slid_out, on = make()(q, rest, cmd)
+    slid_out, on = f(q, rest, cmd)
     stuck = off["braking"] & off["collision_limited"]
     assert int(stuck.sum()) >= 50  # the draw makes the case it is about
     assert not bool(off["slid"].any()) and bool((braked[stuck] == 0).all())
@@ -383,7 +383,6 @@ def test_a_command_into_a_contact_slides_along_it_instead_of_braking():
     assert bool((slid_out[moved].abs().amax(-1) > 0.05).all())
     assert not bool(on["braking"][moved].any())
     # followed for the period at 4 rad/s^2 without latency, then braked: the clearance holds
-    f = make()
     bound = torch.minimum(torch.full_like(q, 4.0), KIN.qdd_max)
     lat = torch.zeros(q.shape[0], dtype=torch.long)
     q_k, qd_k = speedj_period(q, rest, slid_out, rest, bound, lat, f.cycle_s, f.cycles)
@@ -392,7 +391,7 @@ def test_a_command_into_a_contact_slides_along_it_instead_of_braking():
     for _ in range(40):  # 40 cycles of braking (speedJ 0): at rest from <= 3.1 rad/s at 4 rad/s^2
         qk, qdk = speedj_cycle(qk, qdk, torch.zeros_like(qk), bound, f.cycle_s)
         seen.append(qk)
-    worst = torch.stack([capsules.clearance(s).reshape(q.shape[0], -1).amin(-1) for s in seen], -1).amin(-1)
+    worst = torch.stack([CAPSULES.clearance(s).reshape(q.shape[0], -1).amin(-1) for s in seen], -1).amin(-1)
     assert bool((worst[moved] >= clearance - 2e-6).all()), float(worst[moved].min())
 
 

@@ -107,6 +107,16 @@ class _Motion(NamedTuple):
     clear: Tensor
 
 
+def _raise_along(v: Tensor, g: Tensor, bound: Tensor, min_gg: float) -> tuple[Tensor, Tensor]:
+    """(v', active): v (N, 6) moved the least distance along g (N, 6) so that g . v' >= bound (N,),
+    where g . v < bound and |g|^2 > ``min_gg``; active (N,) bool, where it moved."""
+    gg = (g * g).sum(-1)
+    rate = (g * v).sum(-1)
+    active = (rate < bound) & (gg > min_gg)
+    step = torch.where(active, (bound - rate) / (gg + 1e-30), torch.zeros_like(rate))
+    return v + step.unsqueeze(-1) * g, active
+
+
 def _motion_rows(m: _Motion, idx: Tensor) -> _Motion:
     """The rows ``idx`` of every field."""
     return _Motion(m.q[idx], m.qd[idx], m.start[idx], m.qd_start[idx], m.accel[idx], m.clear[idx])
@@ -402,10 +412,7 @@ class SafetyFilter(nn.Module):
         box [lo, hi] (0 lies in both sets)."""
         mu, grad = self.kinematics.manipulability_and_grad(q)
         bound = -self.barrier_rate * torch.clamp(mu - self.barrier_floor, min=0.0)
-        rate = (grad * qd).sum(-1)
-        active = rate < bound
-        step = torch.where(active, (bound - rate) / ((grad * grad).sum(-1) + 1e-30), torch.zeros_like(rate))
-        qd = qd + step.unsqueeze(-1) * grad
+        qd, active = _raise_along(qd, grad, bound, 0.0)  # |grad| = 0: g . qd = 0 >= bound already
         # the box may undo part of the correction: shrink toward 0 (inside both sets)
         qd = torch.minimum(torch.maximum(qd, lo), hi)
         rate = (grad * qd).sum(-1)
@@ -634,15 +641,8 @@ class SafetyFilter(nn.Module):
         target = self.margins.clearance + self.slide_gap
         for _ in range(2):
             for i in range(k):
-                g = grad[:, :, i]
-                gg = (g * g).sum(-1)
-                bound = -self.slide_rate * (s[:, i] - target)
-                rate = (g * v).sum(-1)
-                need = (rate < bound) & (gg > 1e-12)
-                step = torch.where(need, (bound - rate) / torch.clamp(gg, min=1e-12), torch.zeros_like(rate))
-                v = v + step.unsqueeze(-1) * g
-        ratio = (v.abs() / self.qd_max.to(v.dtype)).amax(-1)
-        return v / torch.clamp(ratio, min=1.0).unsqueeze(-1)
+                v, _ = _raise_along(v, grad[:, :, i], -self.slide_rate * (s[:, i] - target), 1e-12)
+        return self._speed_limits(v)[0]
 
     # ----------------------------------------------------------------------------------- forward
     def forward(
