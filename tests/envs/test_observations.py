@@ -35,6 +35,7 @@ def _inputs(n: int = 257, seed: int = 0):
         "manipulability": m.manipulability, "condition_number": m.condition_number, "sigma_min": m.sigma_min,
         "fuzzy_score": rand(n), "q_max": kin.q_max, "qd_max": kin.qd_max, "acceleration": 2 + 8 * rand(n),
         "qd_cmd": rand(n, 6) * 2 - 1, "clearance": rand(n) * 0.4 - 0.05,
+        "mu_grad": kin.module.manipulability_and_grad(q)[1],
     }  # fmt: skip
 
 
@@ -74,6 +75,16 @@ def test_each_slice_is_the_quantity_it_names():
     close("fuzzy_score", x["fuzzy_score"])
     close("log_accel", x["acceleration"].log10())
     close("clearance", 4 * x["clearance"].clamp(max=0.25))
+    # mu_rise: a unit vector along grad mu (finite differences of the closed-form mu agree)
+    rise = s["mu_rise"]
+    assert bool(((rise.norm(dim=-1) - 1).abs() < 1e-5).all())
+    kin = load_kinematics("ur10", dtype=torch.float64)
+    h = 1e-6
+    fd = torch.stack(
+        [(kin.module.manipulability(x["q"] + h * e) - kin.module.manipulability(x["q"] - h * e)) / (2 * h)
+         for e in torch.eye(6, dtype=torch.float64)], -1,
+    )  # fmt: skip
+    close("mu_rise", fd / fd.norm(dim=-1, keepdim=True))
     # the bearing is the sine and cosine of the base turn; the turn ends at the target's azimuth
     turn = s["base_turn"][:, 0] * math.pi
     close("bearing", torch.stack([turn.sin(), turn.cos()], -1))

@@ -296,6 +296,7 @@ class ReachEnv(EnvBase):
         return build_observation(
             q, qd, self.target, tcp, m.manipulability, m.condition_number, m.sigma_min, score,
             self.kin.q_max, self.kin.qd_max, self.acceleration, self.qd_cmd, self.separation.amin(-1),
+            self.kin.module.manipulability_and_grad(q)[1],
         )  # fmt: skip
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

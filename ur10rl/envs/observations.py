@@ -43,8 +43,9 @@ class ObservationInputs(NamedTuple):
     """What the features read, (N, ...) in the arm's dtype: q (N, 6) rad, qd (N, 6) rad/s measured,
     target and tcp (N, 3) m, the metrics of q (N,), the soft fuzzy score (N,), the limits q_max and
     qd_max (6,), speedJ's acceleration (N,) rad/s^2, the command in effect (N, 6) rad/s, the capsule
-    clearance (N,) m; and, computed once for several features, to_target (N, 3) m, distance (N, 1) m
-    and the limited base turn (N,) rad."""
+    clearance (N,) m, the gradient of mu at q (N, 6) (``manipulability_and_grad``); and, computed
+    once for several features, to_target (N, 3) m, distance (N, 1) m and the limited base turn (N,)
+    rad."""
 
     q: Tensor
     qd: Tensor
@@ -59,6 +60,7 @@ class ObservationInputs(NamedTuple):
     acceleration: Tensor
     qd_cmd: Tensor
     clearance: Tensor
+    mu_grad: Tensor
     to_target: Tensor
     distance: Tensor
     base_turn: Tensor
@@ -171,6 +173,14 @@ def clearance(x: ObservationInputs) -> Tensor:
     return _column(4.0 * torch.clamp(x.clearance.to(x.q.dtype), max=0.25))
 
 
+def mu_rise(x: ObservationInputs) -> Tensor:
+    """The unit joint direction in which mu rises fastest (grad mu over its norm; 0 where grad mu = 0):
+    the singularity barrier removes a command's part against it, and mu alone does not say which
+    joints lead away from the singularity the arm is nearing (ours)."""
+    g = x.mu_grad.to(x.q.dtype)
+    return g / (torch.linalg.vector_norm(g, dim=-1, keepdim=True) + 1e-9)
+
+
 # (name, size, fn): the observation, in order
 OBSERVATION_FEATURES: tuple[tuple[str, int, Callable[[ObservationInputs], Tensor]], ...] = (
     ("q_frac", 6, q_frac),
@@ -192,6 +202,7 @@ OBSERVATION_FEATURES: tuple[tuple[str, int, Callable[[ObservationInputs], Tensor
     ("fuzzy_score", 1, fuzzy_score),
     ("log_accel", 1, log_accel),
     ("clearance", 1, clearance),
+    ("mu_rise", 6, mu_rise),
 )
 OBSERVATION_LAYOUT = tuple((name, size) for name, size, _ in OBSERVATION_FEATURES)
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_LAYOUT)
@@ -211,7 +222,8 @@ class _Feature(nn.Module):
 class Observation(nn.Module):
     """The observation (N, OBSERVATION_SIZE) float32 from the arm state (rad, rad/s), the task (m),
     the metrics of q, the fuzzy score, the limits, speedJ's acceleration (N,) rad/s^2, the command in
-    effect (N, 6) rad/s and the capsule clearance (N,) m: the table's features, concatenated."""
+    effect (N, 6) rad/s, the capsule clearance (N,) m and the gradient of mu at q (N, 6): the
+    table's features, concatenated."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -232,13 +244,14 @@ class Observation(nn.Module):
         acceleration: Tensor,
         qd_cmd: Tensor,
         clearance: Tensor,
+        mu_grad: Tensor,
     ) -> Tensor:
         to_target = target - tcp
         distance = torch.linalg.vector_norm(to_target, dim=-1, keepdim=True)
         turn = limited_base_turn(q[..., 0], tcp, target, q_max[0])
         x = ObservationInputs(
             q, qd, target, tcp, manipulability, condition_number, sigma_min, fuzzy_score, q_max, qd_max,
-            acceleration, qd_cmd, clearance, to_target, distance, turn,
+            acceleration, qd_cmd, clearance, mu_grad, to_target, distance, turn,
         )  # fmt: skip
         return torch.cat([feature(x) for feature in self.features], -1).float()
 

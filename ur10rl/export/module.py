@@ -127,7 +127,7 @@ class DeployedPolicy(nn.Module):
         separation = self.collision.separations(q)
         obs = self.observation(
             q, qd, target, tcp, mu, kappa, sigma_min, score, self.q_max, self.qd_max, self.acceleration,
-            qd_prev, separation.amin(-1),
+            qd_prev, separation.amin(-1), self.kinematics.manipulability_and_grad(q)[1],
         )  # fmt: skip
         loc = self.actor(obs)[0]
         action = torch.tanh(loc).clamp(-self.action_limit, self.action_limit)
